@@ -125,7 +125,8 @@ def main() -> int:
     for how, label in (("made", "`gymnasium.make` (wrappers)"), ("unwrapped", "`.unwrapped`")):
         r = step[f"{how}/ratio"]
         lines.append(
-            f"| {label} | {med(step[f'{how}/ours_us']):.2f} | {med(step[f'{how}/cartpole_us']):.2f} "
+            f"| {label} | {med(step[f'{how}/ours_us']):.2f} "
+            f"| {med(step[f'{how}/cartpole_us']):.2f} "
             f"| {med(r):.2f} | {max(r):.2f} |"
         )
         verdict.append(med(r) <= 1.0)
@@ -133,7 +134,8 @@ def main() -> int:
         "",
         "## 2. Batched rollouts (target >= 2.0 M two-pole steps/s on one core)",
         "",
-        "16 episodes of the LQR reference controller (`envs.reference`), which never fails, so every "
+        "16 episodes of the LQR reference controller (`envs.reference`), which never fails, so "
+        "every "
         "episode runs its full length; millions of time steps per second over the repeats.",
         "",
         "| task | lanes | median | best |",

@@ -77,8 +77,9 @@ def observe_into(states, lane, obs_index, obs_scale, obs_bound, out):  # pragma:
 
 
 @numba.njit(error_model="numpy")
-def env_step(states, action, p, limits, obs_index, obs_scale, obs_bound, obs_out, force, k,
-             stage):  # fmt: skip  # pragma: no cover - compiled
+def env_step(
+    states, action, p, limits, obs_index, obs_scale, obs_bound, obs_out, force, k, stage
+):  # pragma: no cover - compiled
     """The environment's whole step on one lane. Returns OK, FAILED or a BAD_* code.
 
     A bad force leaves the state untouched.

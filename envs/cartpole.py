@@ -124,9 +124,18 @@ class NPoleCartEnv(gym.Env[np.ndarray, np.ndarray]):
             raise RuntimeError("call reset() before step()")
         a = self._arrays
         code = _kernels.env_step(
-            self._states, action, a.p, a.limits, a.obs_index, a.obs_scale, a.obs_bound,
-            self._obs, self._force, self._k, self._stage,
-        )  # fmt: skip
+            self._states,
+            action,
+            a.p,
+            a.limits,
+            a.obs_index,
+            a.obs_scale,
+            a.obs_bound,
+            self._obs,
+            self._force,
+            self._k,
+            self._stage,
+        )
         if code < 0:
             lim = self.task.params.force_max
             raise ValueError(

@@ -93,7 +93,8 @@ def balance_steps(
     task: Task, policy: Policy, start: np.ndarray | None = None, max_steps: int = SUCCESS_STEPS
 ) -> int:
     """Time steps the policy keeps the system up from ``start`` (default: the standard start)."""
-    return int(_episodes(task, policy, None if start is None else [start], max_steps)[0][0])
+    starts = None if start is None else np.atleast_2d(start)
+    return int(_episodes(task, policy, starts, max_steps)[0][0])
 
 
 def success_test(task: Task, policy: Policy, steps: int = SUCCESS_STEPS) -> bool:
@@ -145,8 +146,8 @@ def generalization_test(
 
 def damping_fitness(task: Task, policy: Policy, start: np.ndarray | None = None) -> float:
     """Gruau et al.'s (1996) fitness over one 1,000-step trial (higher is better, ≤ ~1)."""
-    survived, tails = _episodes(task, policy, None if start is None else [start],
-                                DAMPING_TRIAL_STEPS, tail=DAMPING_WINDOW)  # fmt: skip
+    starts = None if start is None else np.atleast_2d(start)
+    survived, tails = _episodes(task, policy, starts, DAMPING_TRIAL_STEPS, tail=DAMPING_WINDOW)
     t, total = int(survived[0]), float(tails[0])
     f1 = t / DAMPING_TRIAL_STEPS
     f2 = 0.0 if t < DAMPING_WINDOW else 0.75 / max(total, np.finfo(float).tiny)

@@ -21,8 +21,10 @@ State layout (SI units, radians): ``[x, ẋ, θ_1, θ̇_1, θ_2, θ̇_2, ...]``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
@@ -98,9 +100,9 @@ class CartPoleParams:
             )
 
     @classmethod
-    def single(cls, **overrides: float) -> CartPoleParams:
+    def single(cls, **overrides: Any) -> CartPoleParams:
         """The one-pole system: pole 1 of the benchmark alone (tasks 1a and 1b)."""
-        return cls(**{"pole_masses": (0.1,), "half_lengths": (0.5,), **overrides})
+        return dataclasses.replace(cls(pole_masses=(0.1,), half_lengths=(0.5,)), **overrides)
 
     @property
     def n_poles(self) -> int:

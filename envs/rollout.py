@@ -31,8 +31,14 @@ from envs import _kernels
 from envs.physics import P_FORCE_MAX, _advance_into, _clamp_force
 from envs.tasks import Task
 
-__all__ = ["NetworkShape", "NetworkPolicy", "RolloutResult", "Trajectory", "rollout_networks",
-           "trajectory"]  # fmt: skip
+__all__ = [
+    "NetworkShape",
+    "NetworkPolicy",
+    "RolloutResult",
+    "Trajectory",
+    "rollout_networks",
+    "trajectory",
+]
 
 # Layout vector read by the kernels.
 _L_IN, _L_HID, _L_REC, _L_DIRECT, _L_BIAS = range(5)
@@ -115,9 +121,24 @@ def _net_force(w, b, layout, obs, lane, h, h_new, force_max):  # pragma: no cove
 
 
 @numba.njit(error_model="numpy")
-def _rollout_batch(weights, layout, starts, max_steps, p, limits, obs_index, obs_scale, obs_bound,
-                   tail, max_lanes, steps_out, tail_out, status_out, rec_states,
-                   rec_forces):  # fmt: skip  # pragma: no cover - compiled
+def _rollout_batch(
+    weights,
+    layout,
+    starts,
+    max_steps,
+    p,
+    limits,
+    obs_index,
+    obs_scale,
+    obs_bound,
+    tail,
+    max_lanes,
+    steps_out,
+    tail_out,
+    status_out,
+    rec_states,
+    rec_forces,
+):  # pragma: no cover - compiled
     """Every (network, start) pair for one episode, ``max_lanes`` episodes advanced together.
 
     Writes per pair: time steps survived, Σ(|x|+|ẋ|+|θ1|+|θ̇1|) over the last ``tail`` surviving
@@ -145,8 +166,9 @@ def _rollout_batch(weights, layout, starts, max_steps, p, limits, obs_index, obs
     code = np.zeros(n_lanes, dtype=np.int64)
     next_job = 0
     for lane in range(n_lanes):
-        _start_lane(lane, next_job, starts, states, h, ring, t, job, obs, obs_index, obs_scale,
-                    obs_bound)  # fmt: skip
+        _start_lane(
+            lane, next_job, starts, states, h, ring, t, job, obs, obs_index, obs_scale, obs_bound
+        )
         next_job += 1
     if record:
         rec_states[0, :] = states[0]
@@ -172,9 +194,11 @@ def _rollout_batch(weights, layout, starts, max_steps, p, limits, obs_index, obs
                     done = True
                 else:
                     ring[lane, t[lane] % n_tail] = (
-                        abs(states[lane, 0]) + abs(states[lane, 1])
-                        + abs(states[lane, 2]) + abs(states[lane, 3])
-                    )  # fmt: skip
+                        abs(states[lane, 0])
+                        + abs(states[lane, 1])
+                        + abs(states[lane, 2])
+                        + abs(states[lane, 3])
+                    )
                     t[lane] += 1
                     if t[lane] >= max_steps:
                         done = True
@@ -193,8 +217,20 @@ def _rollout_batch(weights, layout, starts, max_steps, p, limits, obs_index, obs
             tail_out[b, s] = acc
             status_out[b, s] = c
             if next_job < n_jobs:
-                _start_lane(lane, next_job, starts, states, h, ring, t, job, obs, obs_index,
-                            obs_scale, obs_bound)  # fmt: skip
+                _start_lane(
+                    lane,
+                    next_job,
+                    starts,
+                    states,
+                    h,
+                    ring,
+                    t,
+                    job,
+                    obs,
+                    obs_index,
+                    obs_scale,
+                    obs_bound,
+                )
                 next_job += 1
                 lane += 1
             else:  # no work left: move the last active lane into this slot and look at it again
@@ -210,8 +246,9 @@ def _rollout_batch(weights, layout, starts, max_steps, p, limits, obs_index, obs
 
 
 @numba.njit(error_model="numpy")
-def _start_lane(lane, j, starts, states, h, ring, t, job, obs, obs_index, obs_scale,
-                obs_bound):  # fmt: skip  # pragma: no cover - compiled
+def _start_lane(
+    lane, j, starts, states, h, ring, t, job, obs, obs_index, obs_scale, obs_bound
+):  # pragma: no cover - compiled
     states[lane, :] = starts[j % starts.shape[0]]
     h[lane, :] = 0.0
     ring[lane, :] = 0.0
@@ -289,15 +326,39 @@ def _check_max_steps(max_steps: int) -> int:
 LANES = 8
 
 
-def _run(task: Task, shape: NetworkShape, w: np.ndarray, s: np.ndarray, max_steps: int, tail: int,
-         lanes: int, rec_states: np.ndarray, rec_forces: np.ndarray):  # fmt: skip
+def _run(
+    task: Task,
+    shape: NetworkShape,
+    w: np.ndarray,
+    s: np.ndarray,
+    max_steps: int,
+    tail: int,
+    lanes: int,
+    rec_states: np.ndarray,
+    rec_forces: np.ndarray,
+):
     a = _kernels.TaskArrays(task)
     steps = np.empty((w.shape[0], s.shape[0]), dtype=np.int64)
     tails = np.empty((w.shape[0], s.shape[0]))
     status = np.empty((w.shape[0], s.shape[0]), dtype=np.int64)
-    _rollout_batch(w, shape.layout(), s, max_steps, a.p, a.limits, a.obs_index, a.obs_scale,
-                   a.obs_bound, int(tail), int(lanes), steps, tails, status, rec_states,
-                   rec_forces)  # fmt: skip
+    _rollout_batch(
+        w,
+        shape.layout(),
+        s,
+        max_steps,
+        a.p,
+        a.limits,
+        a.obs_index,
+        a.obs_scale,
+        a.obs_bound,
+        int(tail),
+        int(lanes),
+        steps,
+        tails,
+        status,
+        rec_states,
+        rec_forces,
+    )
     bad = np.argwhere(status < 0)
     if bad.size:
         b, st = bad[0]

@@ -174,8 +174,9 @@ TASKS: dict[str, Task] = {
 }
 
 
-def unknown_name(kind: str, value: str, accepted: list[str], shown: list[str] | None = None
-                 ) -> ValueError:  # fmt: skip
+def unknown_name(
+    kind: str, value: str, accepted: list[str], shown: list[str] | None = None
+) -> ValueError:
     """A ValueError for an unknown name, with a "did you mean" and the accepted names."""
     close = difflib.get_close_matches(value, accepted, n=1, cutoff=0.5)
     hint = f"; did you mean {close[0]!r}?" if close else ""
@@ -189,8 +190,9 @@ def task(code: str) -> Task:
     by_id = {t.env_id: t for t in TASKS.values()}
     if code in by_id:
         return by_id[code]
-    raise unknown_name("task", str(code), list(TASKS) + list(by_id),
-                       [*TASKS, "or their gymnasium ids"])  # fmt: skip
+    raise unknown_name(
+        "task", str(code), list(TASKS) + list(by_id), [*TASKS, "or their gymnasium ids"]
+    )
 
 
 def task_for_env_id(env_id: str) -> Task:

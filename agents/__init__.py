@@ -1,0 +1,6 @@
+"""Built-in methods. Each module registers itself with ``study.registry.register`` on import.
+
+Imported by name, never discovered by scanning: add a new built-in method to this list.
+"""
+
+from agents import q_mlp, random_agent, rwg  # noqa: F401

@@ -1,0 +1,1 @@
+"""polestudy: the comparison-study harness (registry, run protocol, sweeps, reports, CLI)."""

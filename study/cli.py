@@ -1,0 +1,523 @@
+"""The ``study`` command: list, run, table, plot, reproduce, check.
+
+Every argument is validated — names, seed ranges, budgets, ``--set`` overrides, the results folder
+— before any run starts; a bad one exits with status 2 and one line naming the value and what is
+accepted, and nothing in the results folder is touched.
+"""
+
+from __future__ import annotations
+
+import os
+
+from study.provenance import THREAD_VARS
+
+for _var in THREAD_VARS:  # before numpy or torch load: one thread each, so CPU time is one core's
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Sequence  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any, NoReturn  # noqa: E402
+
+__all__ = ["main"]
+
+
+class UsageError(Exception):
+    """A user mistake: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # one line, not usage + traceback
+        raise UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text.replace("_", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+def _csv_list(text: str) -> list[str]:
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {text!r}")
+    return items
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def _build_parser() -> _Parser:
+    p = _Parser(prog="study", description=__doc__.split("\n")[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def common_plugins(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument(
+            "--plugin",
+            action="append",
+            default=[],
+            metavar="MODULE",
+            help="import MODULE first (it registers methods with @register)",
+        )
+
+    sp = sub.add_parser("list", help="tasks, methods and their parameters")
+    common_plugins(sp)
+
+    def sweep_args(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument("--results", default=None, metavar="DIR", help="results folder")
+        sp.add_argument(
+            "--workers",
+            type=_positive_int,
+            default=None,
+            help="worker processes (default: every core)",
+        )
+        sp.add_argument("--no-progress", action="store_true", help="no progress bar")
+        common_plugins(sp)
+
+    sp = sub.add_parser("run", help="sweep tasks x agents x seeds")
+    sp.add_argument("--tasks", type=_csv_list, required=True, help="e.g. 1a,1b")
+    sp.add_argument("--agents", type=_csv_list, required=True, help="e.g. q-mlp,rwg")
+    sp.add_argument("--seeds", default="0-9", help="e.g. 0-9, 0,3,5 or 0-4,10")
+    sp.add_argument(
+        "--max-episodes",
+        type=_positive_int,
+        default=None,
+        help="budget: learning episodes / networks evaluated (default 20000)",
+    )
+    sp.add_argument(
+        "--max-steps", type=_positive_int, default=None, help="budget: environment time steps"
+    )
+    sp.add_argument(
+        "--max-cpu-s", type=_positive_float, default=None, help="budget: CPU seconds per run"
+    )
+    sp.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a parameter (AGENT.KEY=VALUE for one agent only)",
+    )
+    sp.add_argument("--test-every", type=_positive_int, default=20)
+    sp.add_argument("--success-steps", type=_positive_int, default=100_000)
+    sp.add_argument(
+        "--generalization",
+        action="store_true",
+        help="also run the 625-start generalization test after a success",
+    )
+    sweep_args(sp)
+
+    sp = sub.add_parser("table", help="the Table-1-style table of a results folder")
+    sp.add_argument("--results", default="results/quick", metavar="DIR")
+    sp.add_argument("--format", choices=["md", "csv", "tex"], default="md")
+
+    sp = sub.add_parser("plot", help="plots of a results folder (PNG)")
+    sp.add_argument("--results", default="results/quick", metavar="DIR")
+    sp.add_argument("--out", default=None, metavar="DIR", help="default: DIR/plots")
+
+    sp = sub.add_parser("reproduce", help="sweep every method of the paper's table; write results/")
+    sp.add_argument("--profile", default="quick", help="quick or full")
+    sweep_args(sp)
+
+    sp = sub.add_parser(
+        "check", help="re-run a profile; fail if methods learn slower than a baseline"
+    )
+    sp.add_argument(
+        "--baseline", required=True, metavar="FILE", help="a runs.csv, e.g. results/quick/runs.csv"
+    )
+    sp.add_argument("--profile", default="quick")
+    sp.add_argument("--alpha", type=_positive_float, default=0.05)
+    sweep_args(sp)
+    return p
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def _say(msg: str) -> None:
+    print(msg, file=sys.stderr)
+
+
+def _load_plugins(modules: list[str]) -> None:
+    from study import registry
+
+    try:
+        registry.load_plugins(modules)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+
+
+def _scoped_overrides(sets: list[str], agents: Sequence[str]) -> dict[str, dict[str, str]]:
+    """``--set`` items split per agent: ``alpha=0.2`` for all, ``q-mlp.alpha=0.2`` for one."""
+    from study.config import parse_sets
+
+    parsed = parse_sets(sets)
+    per: dict[str, dict[str, str]] = {a: {} for a in agents}
+    for key, value in parsed.items():
+        head, dot, rest = key.partition(".")
+        if dot and head in per:
+            per[head][rest] = value
+        elif dot and not rest.replace("_", "").isalnum():
+            raise ValueError(
+                f"--set {key}={value}: {head!r} is not one of the agents {list(agents)}"
+            )
+        else:
+            for a in agents:
+                per[a].setdefault(key, value)
+    return per
+
+
+def _plan_run(args: argparse.Namespace) -> list[Any]:
+    from study import registry, sweep
+    from study.spec import Budgets, Protocol
+
+    seeds = sweep.parse_seeds(args.seeds)
+    names = [registry.get(a).name for a in args.agents]
+    overrides = _scoped_overrides(args.set, names)
+    budgets = Budgets(
+        max_episodes=args.max_episodes
+        if args.max_episodes or args.max_steps or args.max_cpu_s
+        else Budgets().max_episodes,
+        max_steps=args.max_steps,
+        max_cpu_s=args.max_cpu_s,
+    )
+    protocol = Protocol(
+        test_every=args.test_every,
+        success_steps=args.success_steps,
+        trial_max_steps=args.success_steps,
+        generalization=args.generalization,
+    )
+    import envs
+
+    tasks = [envs.task(t).code for t in args.tasks]
+    specs = []
+    for a in names:
+        specs += sweep.plan(tasks, [a], seeds, overrides[a], budgets, protocol)
+    return specs
+
+
+def _executor(workers: int | None, n_runs: int):
+    from study import sweep
+
+    n = workers or sweep.default_workers()
+    n = min(n, max(1, n_runs))
+    return sweep.SerialExecutor() if n == 1 else sweep.ProcessExecutor(n)
+
+
+def _execute(specs, results, args) -> Any:
+    from study import sweep
+
+    t0 = time.time()
+    todo = sum(1 for s in specs if not results.record_path(s).exists())
+    executor = _executor(args.workers, todo)
+    _say(
+        f"study: {len(specs)} runs planned, {len(specs) - todo} already recorded in "
+        f"{results.path}; running {todo} on {getattr(executor, 'workers', 1)} worker(s)"
+    )
+    try:
+        report = sweep.execute(specs, results, executor, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        done = sum(1 for s in specs if results.record_path(s).exists())
+        _say(
+            f"study: interrupted; {done} of {len(specs)} runs are recorded in {results.path}. "
+            "Run the same command again to resume."
+        )
+        raise SystemExit(130) from None
+    for problem in report.problems:
+        _say(f"study: warning: {problem}")
+    outcomes = ", ".join(f"{k} {v}" for k, v in sorted(report.outcomes.items())) or "none"
+    _say(
+        f"study: ran {report.ran} runs in {time.time() - t0:.0f} s ({outcomes}); "
+        f"{report.skipped} skipped as already recorded"
+    )
+    return report
+
+
+def _write_reports(results, specs=None, plots: bool = True, command: str | None = None) -> None:
+    from study import collect, provenance, report
+
+    records, problems = results.scan()
+    for problem in problems:
+        _say(f"study: warning: {problem}")
+    if specs is not None:
+        keys = {s.key for s in specs}
+        records = [r for r in records if r["key"] in keys]
+    records = _dedupe(records)
+    runs = collect.runs_frame(records)
+    curves = collect.curves_frame(records)
+    published = report.load_published()
+    out = results.path
+    runs.to_csv(out / "runs.csv", index=False)
+    curves.to_csv(out / "curves.csv", index=False)
+    report.summarize(runs, published).to_csv(out / "summary.csv", index=False)
+    for fmt in ("md", "csv", "tex"):
+        (out / f"table.{fmt}").write_text(report.table1(runs, published, fmt))
+    written = []
+    if plots and len(runs):
+        from study import plots as plotting
+
+        written = plotting.write_plots(runs, curves, published, out / "plots")
+    versions = provenance.package_versions()
+    lines = [
+        f"# Provenance of `{out}`",
+        "",
+        f"- command: `{command or provenance.command_line()}`",
+        f"- commit: `{provenance.git_commit()}`",
+        f"- written: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}",
+        f"- machine: {provenance.machine()['cpu']}, {provenance.machine()['cores']} cores",
+        "- packages: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
+        f"- runs: {len(runs)} ({int(runs.solved.sum()) if len(runs) else 0} solved)",
+        "",
+        "Files: `runs.csv` (one row per run), `curves.csv` (learning curves), `summary.csv`,",
+        "`table.md|csv|tex` (Table-1 style, published numbers beside ours), "
+        + (", ".join(f"`plots/{p.name}`" for p in written) or "no plots")
+        + ". Raw records (`records/`, one JSON per run with full provenance) are not committed;",
+        "the command above regenerates them.",
+        "",
+    ]
+    (out / "PROVENANCE.md").write_text("\n".join(lines))
+    _say(
+        f"study: wrote {out}/runs.csv, summary.csv, table.md|csv|tex"
+        + (", plots/" if written else "")
+        + ", PROVENANCE.md"
+    )
+
+
+def _dedupe(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One record per (task, agent, seed): the latest, with a warning naming the others."""
+    best: dict[tuple, dict[str, Any]] = {}
+    for r in records:
+        s = r["spec"]
+        k = (s["task"], s["agent"], s["seed"])
+        if k in best:
+            older, newer = sorted([best[k], r], key=lambda x: x.get("finished_at", ""))
+            _say(
+                f"study: warning: two records for {'/'.join(map(str, k))} (different specs); "
+                f"using {newer['key']}, not {older['key']}"
+            )
+            best[k] = newer
+        else:
+            best[k] = r
+    return list(best.values())
+
+
+def _results_dir(path: str | None, default: str):
+    from study.store import ResultsDir
+
+    rd = ResultsDir(path or default)
+    try:
+        rd.check_writable()
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    return rd
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    import envs
+    from study import registry
+    from study.config import field_docs
+
+    _load_plugins(args.plugin)
+    print("Tasks")
+    for t in envs.TASKS.values():
+        print(
+            f"  {t.code}  {t.env_id:<30} {t.description}; observes {', '.join(t.observation_names)}"
+        )
+    print("\nMethods (name, kind, tasks)")
+    for name in sorted(registry.AGENTS):
+        e = registry.AGENTS[name]
+        mark = "  [paper Table 1]" if e.paper_table else ""
+        print(f"  {name:<12} {e.kind:<10} {','.join(e.tasks):<12} {e.summary}{mark}")
+        docs = field_docs(e.config_cls)
+        import dataclasses
+
+        for f in dataclasses.fields(e.config_cls):
+            values = {t: getattr(c, f.name) for t, c in e.per_task.items()}
+            if len(set(map(repr, values.values()))) == 1:
+                shown = repr(next(iter(values.values())))
+            else:
+                shown = ", ".join(f"{t}={v!r}" for t, v in values.items())
+            print(f"      {f.name} = {shown}")
+            if f.name in docs:
+                print(f"          {docs[f.name]}")
+        for code, note in e.extrapolated.items():
+            print(f"      ({code}: parameters extrapolated: {note})")
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    _load_plugins(args.plugin)
+    try:
+        specs = _plan_run(args)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    results = _results_dir(args.results, "runs")
+    _execute(specs, results, args)
+    _write_reports(results, specs, plots=False)
+    from study import report
+
+    runs = __import__("pandas").read_csv(results.path / "runs.csv")
+    print(report.table1(runs, report.load_published(), "md"))
+    return 0
+
+
+def _existing_results(path: str):
+    from study.store import ResultsDir
+
+    rd = ResultsDir(path)
+    if not rd.records.is_dir():
+        raise UsageError(f"no records in {path!r} (expected {path}/records/*.json from study run)")
+    return rd
+
+
+def cmd_table(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from study import collect, report
+
+    rd = _existing_results(args.results)
+    records, problems = rd.scan()
+    for problem in problems:
+        _say(f"study: warning: {problem}")
+    runs = collect.runs_frame(_dedupe(records))
+    if args.format == "csv":
+        sys.stdout.write(report.table1(runs, report.load_published(), "csv"))
+    else:
+        print(report.table1(runs, report.load_published(), args.format))
+    del pd
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from study import collect, report
+    from study import plots as plotting
+
+    rd = _existing_results(args.results)
+    records, problems = rd.scan()
+    for problem in problems:
+        _say(f"study: warning: {problem}")
+    records = _dedupe(records)
+    out = Path(args.out) if args.out else rd.path / "plots"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UsageError(f"cannot write plots to {str(out)!r}: {err.strerror}") from None
+    paths = plotting.write_plots(
+        collect.runs_frame(records), collect.curves_frame(records), report.load_published(), out
+    )
+    for p in paths:
+        print(p)
+    return 0
+
+
+def _profile_specs(name: str) -> list[Any]:
+    from study import profiles, runner
+    from study.spec import Protocol
+
+    prof = profiles.profile(name)
+    specs = []
+    for agent in prof.agents():
+        from study import registry
+
+        entry = registry.get(agent)
+        for task in prof.tasks:
+            if task not in entry.per_task:
+                continue
+            for seed in prof.seeds[task]:
+                specs.append(
+                    runner.build_spec(task, agent, seed, None, prof.budgets[task], Protocol())
+                )
+    if not specs:
+        raise ValueError(f"profile {name!r} has no runs: no registered method has paper_table=True")
+    return specs
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    _load_plugins(args.plugin)
+    try:
+        specs = _profile_specs(args.profile)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    results = _results_dir(args.results, f"results/{args.profile}")
+    _execute(specs, results, args)
+    _write_reports(results, specs, plots=True)
+    print((results.path / "table.md").read_text())
+    return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from study import check
+
+    _load_plugins(args.plugin)
+    base_path = Path(args.baseline)
+    try:
+        baseline = pd.read_csv(base_path)
+    except (OSError, pd.errors.ParserError, UnicodeDecodeError) as err:
+        raise UsageError(f"baseline {str(base_path)!r} cannot be read: {err}") from None
+    missing = {"task", "agent", "seed", "solved", "evaluations"} - set(baseline.columns)
+    if missing:
+        raise UsageError(f"baseline {str(base_path)!r} is not a runs.csv: lacks {sorted(missing)}")
+    if not args.alpha < 1:
+        raise UsageError(f"--alpha must be in (0, 1), got {args.alpha}")
+    try:
+        specs = _profile_specs(args.profile)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    folder = args.results or tempfile.mkdtemp(prefix="study-check-")
+    results = _results_dir(folder, folder)
+    _execute(specs, results, args)
+    _write_reports(results, specs, plots=False)
+    current = pd.read_csv(results.path / "runs.csv")
+    checks = check.compare(baseline, current, alpha=args.alpha)
+    print(check.format_checks(checks))
+    failed = [c for c in checks if c.failed]
+    if failed:
+        _say(f"study: check FAILED for {len(failed)} of {len(checks)} cells (results in {folder})")
+        return 1
+    _say(f"study: check passed: {len(checks)} cells, none learns slower than the baseline")
+    return 0
+
+
+COMMANDS = {
+    "list": cmd_list,
+    "run": cmd_run,
+    "table": cmd_table,
+    "plot": cmd_plot,
+    "reproduce": cmd_reproduce,
+    "check": cmd_check,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        args = _build_parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except UsageError as err:
+        msg = str(err)
+        print(msg if msg.startswith("study") else f"study: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

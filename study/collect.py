@@ -1,0 +1,85 @@
+"""Records -> the tidy tables every report is computed from (habit 9).
+
+``runs``: one row per run (the data contract of ``study.report`` and ``study.plots``).
+``curves``: the learning curves in long form, one row per (run, trial or block of trials).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+import pandas as pd
+
+__all__ = ["RUN_COLUMNS", "runs_frame", "curves_frame"]
+
+RUN_COLUMNS = [
+    "task",
+    "agent",
+    "seed",
+    "outcome",
+    "solved",
+    "evaluations",
+    "episodes_with_tests",
+    "env_steps",
+    "cpu_s",
+    "wall_s",
+    "kind",
+    "params_extrapolated",
+    "generalization_balanced",
+    "key",
+    "code_version",
+    "message",
+]
+
+
+def _row(r: dict[str, Any]) -> dict[str, Any]:
+    spec = r["spec"]
+    gen = r.get("generalization") or {}
+    return {
+        "task": spec["task"],
+        "agent": spec["agent"],
+        "seed": int(spec["seed"]),
+        "outcome": r["outcome"],
+        "solved": bool(r["solved"]),
+        "evaluations": int(r["evaluations"]),
+        "episodes_with_tests": int(r["episodes_with_tests"]),
+        "env_steps": int(r["env_steps"]),
+        "cpu_s": float(r["cpu_s"]),
+        "wall_s": float(r["wall_s"]),
+        "kind": r.get("kind", "episodic"),
+        "params_extrapolated": bool(r["provenance"].get("params_extrapolated", False)),
+        "generalization_balanced": gen.get("balanced"),
+        "key": r["key"],
+        "code_version": spec.get("code_version", ""),
+        "message": r.get("message") or "",
+    }
+
+
+def runs_frame(records: Iterable[dict[str, Any]]) -> pd.DataFrame:
+    rows = [_row(r) for r in records]
+    df = pd.DataFrame(rows, columns=RUN_COLUMNS)
+    return df.sort_values(["task", "agent", "seed"], kind="stable").reset_index(drop=True)
+
+
+def curves_frame(records: Iterable[dict[str, Any]]) -> pd.DataFrame:
+    parts = []
+    for r in records:
+        c = r.get("curve") or {}
+        if not c.get("episode"):
+            continue
+        spec = r["spec"]
+        parts.append(
+            pd.DataFrame(
+                {
+                    "task": spec["task"],
+                    "agent": spec["agent"],
+                    "seed": int(spec["seed"]),
+                    "episode": c["episode"],
+                    "steps": c["steps"],
+                }
+            )
+        )
+    if not parts:
+        return pd.DataFrame(columns=["task", "agent", "seed", "episode", "steps"])
+    return pd.concat(parts, ignore_index=True)

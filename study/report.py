@@ -1,0 +1,609 @@
+"""Reporting: from the tidy runs table to Table-1-style comparison tables.
+
+The tables follow Gomez, Schmidhuber & Miikkulainen, *Accelerated Neural Evolution through
+Cooperatively Coevolved Synapses*, JMLR 9:937-965, 2008 ("Gomez 2008"), Tables 1-4: evaluations
+(learning trials for value-function methods, networks evaluated for population methods) and CPU
+seconds to a 100,000-step balance. Counting rules are those of ``benchmark.md`` section 3.
+
+Gomez 2008 averages successful runs only and says how many succeeded. Here every statistic that
+could hide a failed run is reported next to the success rate, and the headline statistic is the
+*censored median*: the median over all runs with each unsolved (right-censored) run counted as
+never solving. It is infinite when fewer than half the runs solved, which a table shows as
+``> N`` (N the most effort any unsolved run spent before it stopped).
+
+The functions are small and pure (after rliable, Agarwal et al. 2021): data frames in, numbers,
+data frames and strings out. The data contract is the runner's ``runs`` table (one row per run,
+columns ``task, agent, seed, outcome, solved, evaluations, episodes_with_tests, env_steps, cpu_s,
+wall_s, kind, params_extrapolated``) and ``study/data/published.csv`` (see :func:`load_published`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "DISPLAY_NAMES",
+    "TASK_TITLES",
+    "load_published",
+    "published_primary",
+    "median_censored",
+    "bootstrap_median_ci",
+    "summarize",
+    "table1",
+]
+
+PUBLISHED_CSV = Path(__file__).with_name("data") / "published.csv"
+"""Published results, transcribed from benchmark.md section 5 (Gomez 2008 Tables 1-4; Stanley &
+Miikkulainen 2002 Table 2)."""
+
+DISPLAY_NAMES: dict[str, str] = {
+    "q-mlp": "Q-MLP",
+    "sarsa-cmac": "SARSA-CMAC",
+    "sarsa-caba": "SARSA-CABA",
+    "vaps": "VAPS",
+    "cosyne": "CoSyNE",
+    "cma-es": "CMA-ES",
+    "rwg": "RWG",
+    "neat": "NEAT",
+    "esp": "ESP",
+    "sane": "SANE",
+    "cne": "CNE",
+    "ahc": "AHC",
+    "pgrl": "PGRL",
+    "rpg": "RPG",
+    "ep": "EP",
+    "ce": "CE",
+}
+"""How the literature spells each method (Gomez 2008); other agents are shown by their own name."""
+
+TASK_TITLES: dict[str, tuple[str, str]] = {
+    "1a": ("one pole, complete state", "Gomez et al. 2008, Table 1"),
+    "1b": ("one pole, no velocities", "Gomez et al. 2008, Table 2"),
+    "2a": ("two poles, complete state", "Gomez et al. 2008, Table 3"),
+    "2b": ("two poles, no velocities", "Gomez et al. 2008, Table 4"),
+}
+"""Task code -> (description, the published table it is compared with); benchmark.md section 2."""
+
+_PUBLISHED_COLUMNS = [
+    "task",
+    "method",
+    "evaluations",
+    "cpu_s",
+    "runs",
+    "solved_runs",
+    "comparable",
+    "note",
+    "source",
+]
+
+SUMMARY_COLUMNS = [
+    "task",
+    "agent",
+    "kind",
+    "runs",
+    "solved",
+    "success_rate",
+    "median_evaluations",
+    "evaluations_ci_low",
+    "evaluations_ci_high",
+    "mean_evaluations",
+    "max_censored_evaluations",
+    "median_episodes_with_tests",
+    "median_steps",
+    "max_censored_steps",
+    "median_cpu_s",
+    "max_censored_cpu_s",
+    "unsolved_outcomes",
+    "params_extrapolated",
+    "published_evaluations",
+    "published_cpu_s",
+    "published_runs",
+    "published_solved_runs",
+    "published_note",
+    "published_source",
+]
+
+_RUNS_REQUIRED = ["task", "agent", "solved", "evaluations", "env_steps", "cpu_s"]
+
+
+# --------------------------------------------------------------------------- published results
+
+
+def load_published(path: str | Path | None = None) -> pd.DataFrame:
+    """The published comparison numbers (benchmark.md section 5) as a data frame.
+
+    One row per reported number set: ``task, method, evaluations, cpu_s, runs, solved_runs,
+    comparable, note, source``. ``evaluations``/``cpu_s`` are NaN where nothing was reported;
+    ``runs``/``solved_runs`` are nullable integers (``<NA>`` where unknown); ``comparable`` is False
+    for the parenthesised entries of Gomez 2008 (a single run, or another success criterion);
+    ``note`` is ``""`` for a standard result, ``"damping fitness"`` for the damping-fitness column
+    of Gomez 2008 Table 4 (Gruau et al. 1996), ``"generalization test: ..."`` for Stanley &
+    Miikkulainen 2002 Table 2, or says why there is no number.
+    """
+    frame = pd.read_csv(
+        PUBLISHED_CSV if path is None else Path(path),
+        dtype={
+            "task": str,
+            "method": str,
+            "evaluations": float,
+            "cpu_s": float,
+            "runs": "Int64",
+            "solved_runs": "Int64",
+            "comparable": bool,
+            "note": str,
+            "source": str,
+        },
+    )
+    missing = set(_PUBLISHED_COLUMNS) - set(frame.columns)
+    if missing:
+        raise ValueError(f"published table lacks columns {sorted(missing)}")
+    frame["note"] = frame["note"].fillna("")
+    return frame[_PUBLISHED_COLUMNS]
+
+
+def _note_has(frame: pd.DataFrame, *words: str) -> np.ndarray:
+    """Rows whose note mentions any of ``words`` (a plain bool array: safe on empty frames)."""
+    notes = [str(n).lower() for n in frame["note"]]
+    return np.array([any(w in n for w in words) for n in notes], dtype=bool)
+
+
+def _variant(frame: pd.DataFrame) -> np.ndarray:
+    """Results under another protocol: damping fitness or the generalization test (task 2b)."""
+    return _note_has(frame, "damping", "generalization")
+
+
+def published_primary(published: pd.DataFrame, task: str, method: str) -> pd.Series | None:
+    """The published standard result for (task, method), or None.
+
+    "Standard" means comparable (not parenthesised in Gomez 2008) and neither a damping-fitness nor
+    a generalization-test row. Raises if the table holds more than one such row.
+    """
+    rows = published[(published["task"] == task) & (published["method"] == method)]
+    rows = rows[rows["comparable"].to_numpy(dtype=bool) & ~_variant(rows)]
+    if len(rows) > 1:
+        raise ValueError(f"published table has {len(rows)} standard rows for {task}/{method}")
+    return None if rows.empty else rows.iloc[0]
+
+
+# --------------------------------------------------------------------------- statistics
+
+
+def _censored(values: Sequence[float] | np.ndarray, solved: Sequence[bool] | np.ndarray):
+    """Values as floats, with every unsolved run replaced by +inf."""
+    v = np.asarray(values, dtype=float)
+    s = np.asarray(solved, dtype=bool)
+    if v.ndim != 1 or v.shape != s.shape:
+        raise ValueError(f"values {v.shape} and solved {s.shape} must be 1-d of equal length")
+    if np.isnan(v[s]).any():
+        raise ValueError("a solved run has no value")
+    return np.where(s, v, np.inf)
+
+
+def median_censored(
+    values: Sequence[float] | np.ndarray, solved: Sequence[bool] | np.ndarray
+) -> float:
+    """Median over all runs, each unsolved run counted as +inf (never solving).
+
+    The honest median of right-censored data (benchmark.md section 3: censored runs are never
+    averaged in or hidden). It is finite iff more than half the runs solved (an even count with
+    exactly half solved gives inf, as the upper middle run is censored). When every run was
+    stopped by the same budget, and so every censored value exceeds every solved value, it equals
+    the sample median the runs would have had if left to run on. NaN for no runs.
+    """
+    x = _censored(values, solved)
+    return float(np.median(x)) if x.size else math.nan
+
+
+def bootstrap_median_ci(
+    values: Sequence[float] | np.ndarray,
+    solved: Sequence[bool] | np.ndarray,
+    n_boot: int = 2000,
+    level: float = 0.95,
+    seed: int = 0,
+) -> tuple[float, float]:
+    """Percentile-bootstrap confidence interval of :func:`median_censored`, resampling runs.
+
+    Efron & Tibshirani 1993, ch. 13; as in rliable (Agarwal et al. 2021), runs are resampled with
+    replacement ``n_boot`` times. The bounds are order statistics of the bootstrap medians
+    (numpy's "lower" rule for the low bound, "higher" for the high one, so no interpolation is
+    done across an infinite value), and either may be inf. Deterministic for a given ``seed``
+    (one ``numpy.random.Generator``). ``(nan, nan)`` for no runs.
+    """
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must be in (0, 1), got {level}")
+    if n_boot < 1:
+        raise ValueError(f"n_boot must be positive, got {n_boot}")
+    x = _censored(values, solved)
+    if x.size == 0:
+        return (math.nan, math.nan)
+    rng = np.random.default_rng(seed)
+    medians = np.sort(np.median(x[rng.integers(0, x.size, size=(n_boot, x.size))], axis=1))
+    alpha = (1.0 - level) / 2.0
+    lo = medians[math.floor(alpha * (n_boot - 1))]
+    hi = medians[math.ceil((1.0 - alpha) * (n_boot - 1))]
+    return (float(lo), float(hi))
+
+
+def _max_unsolved(values: np.ndarray, solved: np.ndarray) -> float:
+    rest = values[~solved]
+    return float(np.max(rest)) if rest.size else math.nan
+
+
+def summarize(
+    runs: pd.DataFrame,
+    published: pd.DataFrame | None = None,
+    *,
+    n_boot: int = 2000,
+    level: float = 0.95,
+    seed: int = 0,
+) -> pd.DataFrame:
+    """One row per (task, agent): success rate, censored medians, mean over solved, published.
+
+    Columns are :data:`SUMMARY_COLUMNS`. ``median_*`` are :func:`median_censored` over all runs
+    (inf when fewer than half solved); ``evaluations_ci_*`` its :func:`bootstrap_median_ci` (the
+    same ``seed`` for every group, so one group's interval does not depend on which others are
+    present); ``mean_evaluations`` is over solved runs only, as Gomez 2008 reports it (NaN when
+    none solved) and must be read with ``success_rate``; ``max_censored_*`` is the most effort an
+    unsolved run spent (NaN when none); ``unsolved_outcomes`` counts why runs stopped unsolved.
+    ``published_*`` come from :func:`published_primary` (NaN where there is none). ``published``
+    defaults to :func:`load_published`.
+    """
+    missing = [c for c in _RUNS_REQUIRED if c not in runs.columns]
+    if missing:
+        raise ValueError(f"runs table lacks columns {missing}")
+    if published is None:
+        published = load_published()
+    rows = []
+    for (task, agent), g in runs.groupby(["task", "agent"], sort=True):
+        solved = g["solved"].to_numpy(dtype=bool)
+        evals = g["evaluations"].to_numpy(dtype=float)
+        steps = g["env_steps"].to_numpy(dtype=float)
+        cpu = g["cpu_s"].to_numpy(dtype=float)
+        n, k = len(g), int(solved.sum())
+        lo, hi = bootstrap_median_ci(evals, solved, n_boot=n_boot, level=level, seed=seed)
+        if "outcome" in g.columns:
+            counts = g.loc[~solved, "outcome"].astype(str).value_counts().sort_index()
+            outcomes = ", ".join(f"{name} {count}" for name, count in counts.items())
+        else:
+            outcomes = "" if k == n else f"unsolved {n - k}"
+        with_tests = (
+            median_censored(g["episodes_with_tests"].to_numpy(dtype=float), solved)
+            if "episodes_with_tests" in g.columns
+            else math.nan
+        )
+        pub = published_primary(published, str(task), str(agent))
+        rows.append(
+            {
+                "task": task,
+                "agent": agent,
+                "kind": "/".join(sorted(g["kind"].astype(str).unique()))
+                if "kind" in g.columns
+                else "",
+                "runs": n,
+                "solved": k,
+                "success_rate": k / n,
+                "median_evaluations": median_censored(evals, solved),
+                "evaluations_ci_low": lo,
+                "evaluations_ci_high": hi,
+                "mean_evaluations": float(evals[solved].mean()) if k else math.nan,
+                "max_censored_evaluations": _max_unsolved(evals, solved),
+                "median_episodes_with_tests": with_tests,
+                "median_steps": median_censored(steps, solved),
+                "max_censored_steps": _max_unsolved(steps, solved),
+                "median_cpu_s": median_censored(cpu, solved),
+                "max_censored_cpu_s": _max_unsolved(cpu, solved),
+                "unsolved_outcomes": outcomes,
+                "params_extrapolated": bool(g["params_extrapolated"].astype(bool).any())
+                if "params_extrapolated" in g.columns
+                else False,
+                "published_evaluations": math.nan if pub is None else float(pub["evaluations"]),
+                "published_cpu_s": math.nan if pub is None else float(pub["cpu_s"]),
+                "published_runs": pd.NA if pub is None else pub["runs"],
+                "published_solved_runs": pd.NA if pub is None else pub["solved_runs"],
+                "published_note": "" if pub is None else str(pub["note"]),
+                "published_source": "" if pub is None else str(pub["source"]),
+            }
+        )
+    out = pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
+    for col in ("published_runs", "published_solved_runs"):
+        out[col] = out[col].astype("Int64")
+    return out
+
+
+# --------------------------------------------------------------------------- table 1
+
+Fmt = Literal["md", "csv", "tex"]
+
+_SYMBOLS: dict[str, dict[str, str]] = {
+    "md": {"inf": "∞", "gt": "> ", "dagger": "†", "dash": "—", "to": "–"},
+    "csv": {"inf": "inf", "gt": "> ", "dagger": "†", "dash": "—", "to": "–"},
+    "tex": {"inf": r"$\infty$", "gt": r"$>$\,", "dagger": r"$^\dagger$", "dash": "---", "to": "--"},
+}
+
+_TEX_ESCAPES = {
+    "\\": r"\textbackslash{}",
+    "&": r"\&",
+    "%": r"\%",
+    "$": r"\$",
+    "#": r"\#",
+    "_": r"\_",
+    "{": r"\{",
+    "}": r"\}",
+    "~": r"\textasciitilde{}",
+    "^": r"\textasciicircum{}",
+}
+
+
+def _tex_escape(text: str) -> str:
+    return "".join(_TEX_ESCAPES.get(ch, ch) for ch in text)
+
+
+def _num(x: float) -> str:
+    """A count or a duration, readably: thousands separators, three significant digits below 100."""
+    if abs(x) >= 99.5:
+        return f"{x:,.0f}"
+    if x == 0:
+        return "0"
+    return f"{x:.3g}"
+
+
+def _bounded(median: float, censored_max: float, sym: dict[str, str]) -> str:
+    """A censored median: the number, or "> N" when it is infinite (N: the most any unsolved run
+    spent; with unsolved runs counted as never solving, the median exceeds every finite N)."""
+    if math.isnan(median):
+        return sym["dash"]
+    if math.isinf(median):
+        return f"{sym['gt']}{_num(censored_max)}" if not math.isnan(censored_max) else sym["inf"]
+    return _num(median)
+
+
+def _published_cells(
+    rows: pd.DataFrame, sym: dict[str, str], esc: Callable[[str], str]
+) -> tuple[str, str, list[str]]:
+    """(evaluations, CPU seconds, notes) for one method's standard published rows."""
+    if rows.empty:
+        return sym["dash"], sym["dash"], []
+    comparable = rows[rows["comparable"].astype(bool)]
+    row = comparable.iloc[0] if not comparable.empty else rows.iloc[0]
+    wrap = (lambda s: s) if bool(row["comparable"]) else (lambda s: f"({s})")
+    notes: list[str] = []
+    if not math.isnan(row["evaluations"]):
+        evals = wrap(_num(row["evaluations"]))
+    elif row["solved_runs"] is not pd.NA and row["solved_runs"] == 0:
+        evals = "not solved"
+    else:
+        evals = sym["dash"]
+    cpu = sym["dash"] if math.isnan(row["cpu_s"]) else wrap(_num(row["cpu_s"]))
+    if row["note"]:
+        notes.append(f"published: {esc(row['note'])}")
+    runs, solved = row["runs"], row["solved_runs"]
+    if runs is not pd.NA and solved is not pd.NA and 0 < solved < runs:
+        notes.append(f"published mean over {solved}/{runs} solved runs")
+    return evals, cpu, notes
+
+
+def _damping_cell(rows: pd.DataFrame, sym: dict[str, str]) -> str:
+    rows = rows[_note_has(rows, "damping")]
+    if rows.empty or math.isnan(rows.iloc[0]["evaluations"]):
+        return sym["dash"]
+    row = rows.iloc[0]
+    text = _num(row["evaluations"])
+    return text if bool(row["comparable"]) else f"({text})"
+
+
+def _task_frame(
+    summary: pd.DataFrame, published: pd.DataFrame, task: str, fmt: Fmt, level: float
+) -> tuple[pd.DataFrame, int]:
+    """The display table for one task, and how many of its rows are this study's."""
+    sym = _SYMBOLS[fmt]
+    esc = _tex_escape if fmt == "tex" else (lambda s: s)
+    pub_task = published[published["task"] == task]
+    has_damping = bool(_note_has(pub_task, "damping").any())
+    standard = pub_task[~_variant(pub_task)]
+    ci_col = f"Evaluations, median [{level:.0%} CI]"
+    columns = [
+        "Method",
+        "Solved",
+        ci_col,
+        "Evaluations, mean over solved",
+        "Time steps, median",
+        "CPU s, median",
+        "Published evaluations",
+        "Published CPU s",
+    ]
+    if has_damping:
+        columns.append("Published evaluations, damping fitness")
+    columns.append("Notes")
+
+    ours = summary[summary["task"] == task].copy()
+    ours = ours.sort_values(["median_evaluations", "mean_evaluations", "agent"], na_position="last")
+    rows = []
+    for s in ours.itertuples(index=False):
+        name = esc(DISPLAY_NAMES.get(s.agent, s.agent)) + (
+            sym["dagger"] if s.params_extrapolated else ""
+        )
+        med = _bounded(s.median_evaluations, s.max_censored_evaluations, sym)
+        if not math.isnan(s.evaluations_ci_low):
+            lo = sym["inf"] if math.isinf(s.evaluations_ci_low) else _num(s.evaluations_ci_low)
+            hi = sym["inf"] if math.isinf(s.evaluations_ci_high) else _num(s.evaluations_ci_high)
+            med = f"{med} [{lo}{sym['to']}{hi}]"
+        evals, cpu, notes = _published_cells(standard[standard["method"] == s.agent], sym, esc)
+        if s.params_extrapolated:
+            notes.insert(0, f"{sym['dagger']} parameters extrapolated")
+        if s.unsolved_outcomes:
+            notes.insert(0, f"unsolved: {esc(s.unsolved_outcomes)}")
+        row = {
+            "Method": name,
+            "Solved": f"{s.solved}/{s.runs}",
+            ci_col: med,
+            "Evaluations, mean over solved": sym["dash"]
+            if math.isnan(s.mean_evaluations)
+            else _num(s.mean_evaluations),
+            "Time steps, median": _bounded(s.median_steps, s.max_censored_steps, sym),
+            "CPU s, median": _bounded(s.median_cpu_s, s.max_censored_cpu_s, sym),
+            "Published evaluations": evals,
+            "Published CPU s": cpu,
+            "Notes": "; ".join(notes),
+        }
+        if has_damping:
+            row[columns[-2]] = _damping_cell(pub_task[pub_task["method"] == s.agent], sym)
+        rows.append(row)
+    n_ours = len(rows)
+
+    # Published-only rows: methods not run here (standard and damping results), then results
+    # under the generalization test, each its own row since it is another success criterion.
+    ran = set(ours["agent"])
+    others: list[tuple[int, float, dict[str, str]]] = []
+    for method, g in pub_task.groupby("method", sort=True):
+        std = g[~_variant(g)]
+        damp = g[_note_has(g, "damping")]
+        if method not in ran and (not std.empty or not damp.empty):
+            evals, cpu, notes = _published_cells(std, sym, esc)
+            row = {c: sym["dash"] for c in columns}
+            row.update(
+                {
+                    "Method": esc(DISPLAY_NAMES.get(method, method)),
+                    "Published evaluations": evals,
+                    "Published CPU s": cpu,
+                    "Notes": "; ".join(["published only (not run here)", *notes]),
+                }
+            )
+            if has_damping:
+                row[columns[-2]] = _damping_cell(g, sym)
+            key = std["evaluations"].min() if not std.empty else damp["evaluations"].min()
+            others.append((2 if math.isnan(key) else 0, key, row))
+        for r in g[_note_has(g, "generalization")].itertuples(index=False):
+            row = {c: sym["dash"] for c in columns}
+            row.update(
+                {
+                    "Method": esc(f"{DISPLAY_NAMES.get(method, method)}, generalization test"),
+                    "Published evaluations": _num(r.evaluations),
+                    "Notes": esc(
+                        f"published only; {r.source}"
+                        + (f", {r.runs} runs" if r.runs is not pd.NA else "")
+                        + f"; {r.note}"
+                    ),
+                }
+            )
+            others.append((1, r.evaluations, row))
+    # Best first: published-only results, then generalization-test results, then "not solved".
+    others.sort(key=lambda item: item[:2])
+    rows.extend(row for *_, row in others)
+    frame = pd.DataFrame(rows, columns=columns).fillna(sym["dash"])
+    if fmt == "tex":
+        frame.columns = [_tex_escape(c) for c in frame.columns]
+    return frame, n_ours
+
+
+def _legend(level: float, extrapolated: bool) -> list[str]:
+    lines = [
+        "Evaluations: learning trials (value-function methods) or networks evaluated (population "
+        "methods) up to and including success (Gomez et al. 2008). Median over all runs, each "
+        f"unsolved run counted as never solving, with a {level:.0%} percentile-bootstrap interval "
+        "over runs; '> N': fewer than half the runs solved, N the most any unsolved run spent "
+        "before it stopped. The mean is over solved runs only, as Gomez et al. 2008 report it: "
+        "read it with the success rate. Time steps: environment steps including test episodes.",
+        "Published: Gomez et al. 2008 Tables 1-4 (means over 50 runs unless noted) and Stanley & "
+        "Miikkulainen 2002 Table 2; '(...)': not comparable (a single run or another success "
+        "criterion); '—': not reported.",
+    ]
+    if extrapolated:
+        lines.append(
+            "† parameters not published for this task; extrapolated from the nearest published "
+            "task (benchmark.md section 4)."
+        )
+    return lines
+
+
+def _md_table(frame: pd.DataFrame) -> str:
+    def cell(x: object) -> str:
+        return str(x).replace("|", r"\|")
+
+    lines = ["| " + " | ".join(cell(c) for c in frame.columns) + " |"]
+    lines.append("|" + "|".join(["---"] + ["--:"] * (len(frame.columns) - 2) + ["---"]) + "|")
+    lines += [
+        "| " + " | ".join(cell(x) for x in row) + " |" for row in frame.itertuples(index=False)
+    ]
+    return "\n".join(lines)
+
+
+def _tex_table(frame: pd.DataFrame, n_ours: int, caption: str, legend: Iterable[str]) -> str:
+    spec = "l" + "r" * (len(frame.columns) - 2) + "p{5cm}"
+    out = [
+        r"\begin{table}[ht]",
+        r"\centering\footnotesize",
+        rf"\caption{{{caption}}}",
+        rf"\begin{{tabular}}{{{spec}}}",
+        r"\toprule",
+        " & ".join(frame.columns) + r" \\",
+        r"\midrule",
+    ]
+    for i, row in enumerate(frame.itertuples(index=False)):
+        if i == n_ours and n_ours > 0:
+            out.append(r"\midrule")
+        out.append(" & ".join(str(x) for x in row) + r" \\")
+    out += [r"\bottomrule", r"\end{tabular}"]
+    for line in legend:
+        text = _tex_escape(line).replace(">", "$>$").replace("†", r"$^\dagger$")
+        out.append(r"\par\smallskip{\scriptsize " + text.replace("—", "---") + "}")
+    out.append(r"\end{table}")
+    return "\n".join(out)
+
+
+def table1(
+    runs: pd.DataFrame,
+    published: pd.DataFrame | None = None,
+    fmt: Fmt = "md",
+    *,
+    n_boot: int = 2000,
+    level: float = 0.95,
+    seed: int = 0,
+) -> str:
+    """A comparison table per task in the style of Gomez 2008 Tables 1-4, as md, csv or tex.
+
+    Per method: success rate "k/n"; evaluations as the censored median with its bootstrap interval
+    ("> N" when fewer than half the runs solved) and the mean over solved runs (labelled so);
+    median time steps and CPU seconds (also censored); the published evaluations and CPU seconds
+    (parenthesised when not comparable) and, for 2b, the damping-fitness column. Methods whose
+    parameters were extrapolated carry a dagger. Published results for methods not run here follow
+    as rows marked "published only", so the whole field is in view. Tasks are those in ``runs``
+    (all published tasks when ``runs`` is empty). CSV is one table with a ``Task`` column; md and
+    tex have one table per task plus a legend.
+    """
+    if fmt not in _SYMBOLS:
+        raise ValueError(f"fmt must be one of {sorted(_SYMBOLS)}, got {fmt!r}")
+    if published is None:
+        published = load_published()
+    summary = summarize(runs, published, n_boot=n_boot, level=level, seed=seed)
+    tasks = sorted(set(runs["task"].astype(str))) if len(runs) else sorted(set(published["task"]))
+    extrapolated = bool(summary["params_extrapolated"].any())
+    legend = _legend(level, extrapolated)
+    frames = {task: _task_frame(summary, published, task, fmt, level) for task in tasks}
+
+    if fmt == "csv":
+        parts = [
+            frame.assign(Task=task)[["Task", *frame.columns]] for task, (frame, _) in frames.items()
+        ]
+        table = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=["Task"])
+        if "Notes" in table.columns:  # the damping column (2b only) goes before the notes
+            table = table[[c for c in table.columns if c != "Notes"] + ["Notes"]]
+        return table.fillna("").to_csv(index=False)
+
+    chunks = []
+    for task, (frame, n_ours) in frames.items():
+        title, source = TASK_TITLES.get(task, ("", ""))
+        caption = f"Task {task}" + (f": {title} (published: {source})" if title else "")
+        if fmt == "md":
+            chunks.append(f"### {caption}\n\n{_md_table(frame)}\n")
+        else:
+            chunks.append(_tex_table(frame, n_ours, _tex_escape(caption), legend))
+    if fmt == "md":
+        chunks.append("\n".join(legend) + "\n")
+        return "\n".join(chunks)
+    return "\n\n".join(chunks) + "\n"

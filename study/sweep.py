@@ -1,0 +1,199 @@
+"""Sweeps: tasks × agents × seeds as data, run on an executor, resumable.
+
+A sweep is a list of :class:`RunSpec` (validated before any run starts). :func:`execute` skips the
+specs whose complete record is already in the results folder and runs the rest on an executor;
+each worker writes its own record atomically the moment its run ends, so an interrupted sweep loses
+at most the runs in flight and the same command resumes it.
+
+The executor is a small seam (:class:`Executor`): ``map_unordered(fn, items)``. Built in: serial
+(in this process) and a local process pool; a cluster backend plugs in the same way.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing as mp
+import os
+import re
+import sys
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import envs
+from study import registry
+from study.runner import build_spec, run, warm_up
+from study.spec import Budgets, RunSpec
+from study.spec import Protocol as RunProtocol
+from study.store import Problem, ResultsDir
+
+__all__ = ["parse_seeds", "plan", "execute", "SerialExecutor", "ProcessExecutor", "SweepReport"]
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-9"``, ``"0,3,5"``, ``"0-4,10"`` -> sorted unique non-negative seeds."""
+    seeds: set[int] = set()
+    for part in str(text).split(","):
+        part = part.strip()
+        m = re.fullmatch(r"(\d+)(?:-(\d+))?", part)
+        if not m:
+            raise ValueError(
+                f"malformed seed range {text!r}: expected e.g. 0-9, 0,3,5 or 0-4,10 "
+                "(non-negative integers; ranges include both ends)"
+            )
+        lo = int(m.group(1))
+        hi = int(m.group(2)) if m.group(2) is not None else lo
+        if hi < lo:
+            raise ValueError(f"malformed seed range {part!r} in {text!r}: {hi} < {lo}")
+        seeds.update(range(lo, hi + 1))
+    return sorted(seeds)
+
+
+def plan(
+    tasks: Sequence[str],
+    agents: Sequence[str],
+    seeds: Sequence[int],
+    overrides: dict[str, str] | None = None,
+    budgets: Budgets | None = None,
+    protocol: RunProtocol | None = None,
+    budgets_for: Callable[[str], Budgets] | None = None,
+) -> list[RunSpec]:
+    """Every (task, agent, seed) spec, validated; ValueError on the first bad name or value.
+
+    An agent that has no parameters for a task is skipped on that task only if it was not asked
+    for explicitly alone; asking for an impossible pair alone is an error.
+    """
+    tasks = [envs.task(t).code for t in tasks]  # unknown names fail here, before anything runs
+    entries = [registry.get(a) for a in agents]
+    specs: list[RunSpec] = []
+    for t in tasks:
+        for entry in entries:
+            if t not in entry.per_task and (len(tasks) > 1 or len(agents) > 1):
+                continue
+            b = budgets_for(t) if budgets_for else budgets
+            for seed in seeds:
+                specs.append(build_spec(t, entry.name, seed, overrides, b, protocol))
+    if not specs:
+        raise ValueError("the sweep is empty: no agent among those given runs on those tasks")
+    return specs
+
+
+class Executor(Protocol):
+    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]: ...
+
+
+class SerialExecutor:
+    """Runs in this process, in order (tests, debugging, ``--workers 1``)."""
+
+    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]:
+        for item in items:
+            yield fn(item)
+
+
+def _worker_init() -> None:
+    from study.provenance import pin_threads
+
+    pin_threads()
+
+
+class ProcessExecutor:
+    """A local process pool: one run per worker at a time, results as they finish."""
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+
+    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]:
+        # fork shares the parent's compiled kernels and imported plugins; elsewhere spawn.
+        method = "fork" if sys.platform.startswith("linux") else "spawn"
+        ctx = mp.get_context(method)
+        with cf.ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_worker_init) as pool:
+            futures = [pool.submit(fn, item) for item in items]
+            try:
+                for fut in cf.as_completed(futures):
+                    yield fut.result()
+            except BaseException:
+                for f in futures:
+                    f.cancel()
+                raise
+
+
+def default_workers() -> int:
+    return max(
+        1,
+        len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1),
+    )
+
+
+@dataclass
+class SweepReport:
+    planned: int = 0
+    skipped: int = 0
+    ran: int = 0
+    solved: int = 0
+    problems: list[Problem] = field(default_factory=list)
+    outcomes: dict[str, int] = field(default_factory=dict)
+
+
+def _run_one(job: tuple[RunSpec, str]) -> dict[str, Any]:
+    spec, folder = job
+    record = run(spec)
+    ResultsDir(folder).write(record)
+    return {
+        "label": spec.label,
+        "outcome": record["outcome"],
+        "solved": record["solved"],
+        "message": record.get("message"),
+    }
+
+
+def execute(
+    specs: Sequence[RunSpec],
+    results: ResultsDir,
+    executor: Executor | None = None,
+    progress: bool = True,
+    on_result: Callable[[dict[str, Any]], None] | None = None,
+) -> SweepReport:
+    """Run every spec without a complete record in ``results``; return what happened."""
+    report = SweepReport(planned=len(specs))
+    todo: list[RunSpec] = []
+    for spec in specs:
+        record, problem = results.load(spec)
+        if problem:
+            report.problems.append(problem)
+        if record is None:
+            todo.append(spec)
+        else:
+            report.skipped += 1
+            report.solved += bool(record["solved"])
+    executor = executor or SerialExecutor()
+    if isinstance(executor, ProcessExecutor):
+        # Compile once here; forked workers inherit the machine code instead of each compiling.
+        for spec in {(s.agent, s.task): s for s in todo}.values():
+            warm_up(spec)
+    bar = None
+    if progress and todo:
+        from tqdm import tqdm
+
+        tqdm.monitor_interval = 0  # no monitor thread in a process that forks
+
+        bar = tqdm(total=len(todo), unit="run", desc="sweep", file=sys.stderr, dynamic_ncols=True)
+        bar.set_postfix(solved=report.solved, skipped=report.skipped)
+    try:
+        for res in executor.map_unordered(_run_one, [(s, str(results.path)) for s in todo]):
+            report.ran += 1
+            report.solved += bool(res["solved"])
+            report.outcomes[res["outcome"]] = report.outcomes.get(res["outcome"], 0) + 1
+            if on_result:
+                on_result(res)
+            if bar:
+                bar.update(1)
+                bar.set_postfix(solved=report.solved, skipped=report.skipped)
+    finally:
+        if bar:
+            bar.close()
+    return report
+
+
+def results_path(path: str | os.PathLike[str]) -> ResultsDir:
+    return ResultsDir(Path(path))

@@ -1,0 +1,303 @@
+"""The ``study`` command end to end: bad input, a run/table/plot flow, plugins, check."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from study import profiles
+from study.cli import main
+from study.spec import Budgets
+
+from .conftest import PLUGINS
+
+TINY = ["--max-episodes", "10", "--test-every", "5", "--success-steps", "300", "--no-progress"]
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+@pytest.fixture
+def populated(tmp_path):
+    """A results folder with one finished run in it, to check bad input touches nothing."""
+    folder = tmp_path / "res"
+    assert (
+        main(
+            [
+                "run",
+                "--tasks",
+                "1a",
+                "--agents",
+                "random",
+                "--seeds",
+                "0",
+                "--results",
+                str(folder),
+                "--workers",
+                "1",
+                *TINY,
+            ]
+        )
+        == 0
+    )
+    return folder
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["--tasks", "1c", "--agents", "random"], "unknown task '1c'"),
+        (["--tasks", "1a", "--agents", "ranodm"], "did you mean 'random'"),
+        (["--tasks", "1a", "--agents", "random", "--seeds", "3-1"], "malformed seed range"),
+        (["--tasks", "1a", "--agents", "random", "--seeds", "x"], "malformed seed range 'x'"),
+        (["--tasks", "1a", "--agents", "random", "--max-episodes", "-5"], "'-5'"),
+        (["--tasks", "1a", "--agents", "random", "--max-cpu-s", "0"], "'0'"),
+        (["--tasks", "1a", "--agents", "q-mlp", "--set", "alhpa=0.2"], "did you mean 'alpha'"),
+        (["--tasks", "1a", "--agents", "q-mlp", "--set", "alpha=fast"], "alpha='fast'"),
+        (["--tasks", "1a", "--agents", "q-mlp", "--set", "hidden"], "expected key=value"),
+        (["--tasks", "1a", "--agents", "random", "--plugin", "no_such_mod"], "no_such_mod"),
+        (["--tasks", "1a", "--agents", "random", "--workers", "0"], "'0'"),
+    ],
+)
+def test_bad_input_is_one_line_and_touches_nothing(populated, capsys, args, fragment):
+    before = snapshot(populated)
+    code = main(["run", *args, "--results", str(populated), *TINY])
+    err = capsys.readouterr().err
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert fragment in lines[0] and "Traceback" not in err
+    assert snapshot(populated) == before
+
+
+def test_unwritable_results_folder(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    code = main(
+        ["run", "--tasks", "1a", "--agents", "random", "--results", str(blocker / "r"), *TINY]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "not writable" in err and len(err.strip().splitlines()) == 1
+
+
+def test_other_commands_refuse_bad_input(tmp_path, capsys):
+    assert main(["reproduce", "--profile", "quik"]) == 2
+    assert "did you mean 'quick'" in capsys.readouterr().err
+    assert main(["table", "--results", str(tmp_path / "nothing")]) == 2
+    assert "no records" in capsys.readouterr().err
+    assert main(["table", "--results", str(tmp_path), "--format", "xls"]) == 2
+    assert "invalid choice: 'xls'" in capsys.readouterr().err
+    bad = tmp_path / "baseline.csv"
+    bad.write_text("a,b\n1,2\n")
+    assert main(["check", "--baseline", str(bad)]) == 2
+    assert "lacks" in capsys.readouterr().err
+    assert main(["check", "--baseline", str(tmp_path / "missing.csv")]) == 2
+    assert "cannot be read" in capsys.readouterr().err
+    assert main(["frobnicate"]) == 2
+
+
+def test_run_table_plot_flow(populated, capsys, tmp_path):
+    capsys.readouterr()
+    assert (
+        main(
+            [
+                "run",
+                "--tasks",
+                "1a,1b",
+                "--agents",
+                "random,rwg",
+                "--seeds",
+                "0-1",
+                "--results",
+                str(populated),
+                "--workers",
+                "2",
+                *TINY,
+            ]
+        )
+        == 0
+    )
+    out = capsys.readouterr()
+    assert "| random |" in out.out and "| RWG |" in out.out
+    runs = pd.read_csv(populated / "runs.csv")
+    assert len(runs) == 8 and set(runs.agent) == {"random", "rwg"}
+    for name in ("summary.csv", "table.md", "table.csv", "table.tex", "curves.csv"):
+        assert (populated / name).stat().st_size > 0
+    assert main(["table", "--results", str(populated), "--format", "tex"]) == 0
+    assert "\\begin{tabular}" in capsys.readouterr().out
+    assert main(["plot", "--results", str(populated), "--out", str(tmp_path / "p")]) == 0
+    pngs = sorted((tmp_path / "p").glob("*.png"))
+    assert pngs and all(p.stat().st_size > 1000 for p in pngs)
+
+
+def test_list_shows_tasks_agents_and_parameters(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    assert "polestudy/DoublePoleNoVel-v0" in out and "q-mlp" in out
+    assert "epsilon = 1a=0.1, 1b=0.1, 2a=0.05" in out
+
+
+def test_out_of_tree_plugin_runs_through_a_sweep(tmp_path, capsys, monkeypatch):
+    monkeypatch.syspath_prepend(str(PLUGINS))
+    res = tmp_path / "plug"
+    assert (
+        main(
+            [
+                "run",
+                "--plugin",
+                "tiny_plugin",
+                "--tasks",
+                "1a",
+                "--agents",
+                "lqr-oracle",
+                "--seeds",
+                "0-1",
+                "--results",
+                str(res),
+                "--test-every",
+                "1",
+                "--workers",
+                "1",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    runs = pd.read_csv(res / "runs.csv")
+    assert list(runs.solved) == [True, True] and list(runs.evaluations) == [1, 1]
+    assert "lqr-oracle" in capsys.readouterr().out
+
+
+def test_entry_point_plugin_is_found(tmp_path):
+    """A plugin installed with an entry point in group polestudy.agents, nothing else."""
+    site = tmp_path / "site"
+    dist = site / "tinyplug-0.1.dist-info"
+    dist.mkdir(parents=True)
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: tinyplug\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[polestudy.agents]\nlqr = tiny_plugin\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), str(PLUGINS)])}
+    out = subprocess.run(
+        [sys.executable, "-m", "study.cli", "list"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "lqr-oracle" in out.stdout
+
+
+SMOKE = profiles.Profile(
+    name="test-smoke",
+    description="for tests",
+    seeds={"1a": (0, 1, 2)},
+    budgets={"1a": Budgets(max_episodes=40)},
+    agent_names=("q-mlp",),
+)
+
+
+def test_check_passes_on_itself_and_fails_on_a_better_baseline(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(profiles.PROFILES, SMOKE.name, SMOKE)
+    first = tmp_path / "first"
+    assert (
+        main(
+            [
+                "reproduce",
+                "--profile",
+                SMOKE.name,
+                "--results",
+                str(first),
+                "--workers",
+                "1",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    baseline = first / "runs.csv"
+    assert (
+        main(
+            [
+                "check",
+                "--baseline",
+                str(baseline),
+                "--profile",
+                SMOKE.name,
+                "--results",
+                str(tmp_path / "again"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    assert "none learns slower" in capsys.readouterr().err
+    # A baseline in which every run solved quickly: the current sweep must be flagged.
+    better = pd.read_csv(baseline).assign(solved=True, evaluations=1)
+    better = pd.concat([better] * 4, ignore_index=True)  # enough runs for the test's power
+    better.to_csv(tmp_path / "better.csv", index=False)
+    code = main(
+        [
+            "check",
+            "--baseline",
+            str(tmp_path / "better.csv"),
+            "--profile",
+            SMOKE.name,
+            "--results",
+            str(tmp_path / "again"),
+            "--no-progress",
+        ]
+    )
+    cap = capsys.readouterr()
+    assert code == 1
+    assert "FAIL" in cap.out and "1a" in cap.out and "check FAILED" in cap.err
+
+
+def test_interrupted_cli_sweep_resumes(tmp_path):
+    """SIGINT a real ``study run``; the same command then runs only what is missing."""
+    import signal
+    import time
+
+    res = tmp_path / "int"
+    cmd = [
+        sys.executable,
+        "-m",
+        "study.cli",
+        "run",
+        "--tasks",
+        "1a",
+        "--agents",
+        "random",
+        "--seeds",
+        "0-39",
+        "--results",
+        str(res),
+        "--workers",
+        "1",
+        "--max-episodes",
+        "200",
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    deadline = time.time() + 240
+    while time.time() < deadline:
+        if (res / "records").is_dir() and len(list((res / "records").glob("*.json"))) >= 2:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    done = len(list((res / "records").glob("*.json")))
+    if proc.returncode == 0:  # it finished before the signal arrived: nothing to resume
+        assert done == 40
+        return
+    assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err
+    assert 2 <= done < 40
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0
+    assert f"{done} already recorded" in out.stderr
+    assert len(list((res / "records").glob("*.json"))) == 40
