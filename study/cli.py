@@ -18,6 +18,7 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
+from collections import Counter  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any, NoReturn  # noqa: E402
@@ -190,13 +191,9 @@ def _plan_run(args: argparse.Namespace) -> list[Any]:
     seeds = sweep.parse_seeds(args.seeds)
     names = [registry.get(a).name for a in args.agents]
     overrides = _scoped_overrides(args.set, names)
-    budgets = Budgets(
-        max_episodes=args.max_episodes
-        if args.max_episodes or args.max_steps or args.max_cpu_s
-        else Budgets().max_episodes,
-        max_steps=args.max_steps,
-        max_cpu_s=args.max_cpu_s,
-    )
+    given = (args.max_episodes, args.max_steps, args.max_cpu_s)
+    # With no budget given, the default episode budget; with any given, exactly those.
+    budgets = Budgets(*given) if any(v is not None for v in given) else Budgets()
     protocol = Protocol(
         test_every=args.test_every,
         success_steps=args.success_steps,
@@ -274,11 +271,14 @@ def _write_reports(results, specs=None, plots: bool = True, command: str | None 
 
         written = plotting.write_plots(runs, curves, published, out / "plots")
     versions = provenance.package_versions()
+    run_commits = Counter(r["provenance"].get("git_commit", "unknown") for r in records)
     lines = [
         f"# Provenance of `{out}`",
         "",
         f"- command: `{command or provenance.command_line()}`",
-        f"- commit: `{provenance.git_commit()}`",
+        f"- commit (reports): `{provenance.git_commit()}`",
+        "- commit (runs, from the records): "
+        + ", ".join(f"`{c}` ({n} runs)" for c, n in sorted(run_commits.items())),
         f"- written: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}",
         f"- machine: {provenance.machine()['cpu']}, {provenance.machine()['cores']} cores",
         "- packages: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
@@ -390,8 +390,6 @@ def _existing_results(path: str):
 
 
 def cmd_table(args: argparse.Namespace) -> int:
-    import pandas as pd
-
     from study import collect, report
 
     rd = _existing_results(args.results)
@@ -403,7 +401,6 @@ def cmd_table(args: argparse.Namespace) -> int:
         sys.stdout.write(report.table1(runs, report.load_published(), "csv"))
     else:
         print(report.table1(runs, report.load_published(), args.format))
-    del pd
     return 0
 
 

@@ -18,7 +18,6 @@ import re
 import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Protocol
 
 import envs
@@ -193,7 +192,3 @@ def execute(
         if bar:
             bar.close()
     return report
-
-
-def results_path(path: str | os.PathLike[str]) -> ResultsDir:
-    return ResultsDir(Path(path))
