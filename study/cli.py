@@ -372,7 +372,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError(str(err)) from None
     results = _results_dir(args.results, "runs")
     _execute(specs, results, args)
-    _write_reports(results, specs, plots=False)
+    _write_reports(results, specs, plots=True)
     from study import report
 
     runs = __import__("pandas").read_csv(results.path / "runs.csv")
