@@ -57,8 +57,9 @@ PROFILES: dict[str, Profile] = {
             budgets={
                 # Episode budgets keep the profile deterministic (study check relies on it); the
                 # CPU caps are a safety net that does not bind on the reference machine.
-                "1a": Budgets(max_episodes=20_000, max_cpu_s=120.0),
-                "1b": Budgets(max_episodes=40_000, max_cpu_s=120.0),
+                # (the slowest run here takes 63 CPU s of its 300; a machine 4x slower is safe)
+                "1a": Budgets(max_episodes=20_000, max_cpu_s=300.0),
+                "1b": Budgets(max_episodes=40_000, max_cpu_s=200.0),
                 "2a": Budgets(max_episodes=20_000, max_cpu_s=60.0),
                 "2b": Budgets(max_episodes=20_000, max_cpu_s=60.0),
             },
