@@ -126,6 +126,8 @@ class GeneralizationResult:
     """Start states from which the policy balanced for the whole test."""
     total: int
     required: int
+    env_steps: int = 0
+    """Time steps the test consumed (every step taken, failing steps included)."""
 
     @property
     def passed(self) -> bool:
@@ -141,7 +143,8 @@ def generalization_test(
     """Balance ``steps`` (1,000) from each of the 625 starts; pass with ``required`` (200)."""
     starts = generalization_starts(task)
     survived, _ = _episodes(task, policy, starts, steps)
-    return GeneralizationResult(int(np.sum(survived >= steps)), len(starts), required)
+    taken = int(np.sum(survived) + np.sum(survived < steps))
+    return GeneralizationResult(int(np.sum(survived >= steps)), len(starts), required, taken)
 
 
 def damping_fitness(task: Task, policy: Policy, start: np.ndarray | None = None) -> float:

@@ -29,7 +29,7 @@ from envs.tasks import Task
 from study import provenance, registry
 from study.config import as_dict
 from study.protocol import StopRun
-from study.spec import Budgets, Protocol, RunSpec
+from study.spec import RECORD_SCHEMA, Budgets, Protocol, RunSpec
 
 __all__ = ["RECORD_SCHEMA", "TIMING_FIELDS", "build_spec", "run", "warm_up", "CURVE_POINTS"]
 
@@ -37,7 +37,6 @@ __all__ = ["RECORD_SCHEMA", "TIMING_FIELDS", "build_spec", "run", "warm_up", "CU
 #: of the same spec.
 TIMING_FIELDS = ("cpu_s", "wall_s", "finished_at")
 
-RECORD_SCHEMA = 1
 #: Learning curves longer than this are stored as block means (the block size is recorded).
 CURVE_POINTS = 1000
 #: The CPU clock is read every this many steps inside an episode (reading it costs ~1 µs).
@@ -278,6 +277,16 @@ def run(spec: RunSpec) -> dict[str, Any]:
     return record
 
 
+def _generalization_entry(g: evaluation.GeneralizationResult, at_episode: int) -> dict[str, Any]:
+    return {
+        "balanced": g.balanced,
+        "total": g.total,
+        "passed": g.passed,
+        "env_steps": g.env_steps,
+        "at_episode": at_episode,
+    }
+
+
 def _run_episodic(spec, task, agent, clock, curve, tests, result, env_seed) -> int | None:
     proto = spec.protocol
     env = NPoleCartEnv(task)
@@ -297,12 +306,8 @@ def _run_episodic(spec, task, agent, clock, curve, tests, result, env_seed) -> i
             return clock.episodes
         g = evaluation.generalization_test(task, _GreedyPolicy(agent))
         clock.test_episodes += g.total
-        result["generalization"] = {
-            "balanced": g.balanced,
-            "total": g.total,
-            "passed": g.passed,
-            "at_episode": clock.episodes,
-        }
+        clock.steps += g.env_steps
+        result["generalization"] = _generalization_entry(g, clock.episodes)
         if g.passed or not proto.require_generalization:
             return clock.episodes
 
@@ -328,12 +333,8 @@ def _run_population(spec, task, method, clock, curve, result) -> int | None:
         for j in np.flatnonzero(survived >= proto.success_steps):
             if proto.generalization:
                 g = evaluation.generalization_test(task, NetworkPolicy(shape, w[j]))
-                result["generalization"] = {
-                    "balanced": g.balanced,
-                    "total": g.total,
-                    "passed": g.passed,
-                    "at_episode": clock.episodes + int(j) + 1,
-                }
+                clock.steps += g.env_steps
+                result["generalization"] = _generalization_entry(g, clock.episodes + int(j) + 1)
                 if proto.require_generalization and not g.passed:
                     continue
             solved = int(j)

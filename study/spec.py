@@ -14,7 +14,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Budgets", "Protocol", "RunSpec"]
+__all__ = ["RECORD_SCHEMA", "Budgets", "Protocol", "RunSpec"]
+
+#: Version of the record format and of the counting rules behind it. Bump it when a change to the
+#: harness changes what a record says for the same spec: older records then stop counting as
+#: complete, and sweeps run them again.
+RECORD_SCHEMA = 1
 
 
 @dataclass(frozen=True)

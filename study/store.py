@@ -22,11 +22,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from study.spec import RECORD_SCHEMA as SCHEMA
 from study.spec import RunSpec
 
 __all__ = ["ResultsDir", "Problem"]
-
-SCHEMA = 1
 
 
 @dataclass(frozen=True)

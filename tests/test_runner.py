@@ -91,6 +91,8 @@ def test_generalization_is_recorded(tiny_plugin):
     g = rec["generalization"]
     assert rec["solved"] and g["total"] == 625 and 0 < g["balanced"] <= 625
     assert g["passed"] == (g["balanced"] >= 200)
+    assert g["balanced"] * 1000 <= g["env_steps"] <= 625 * 1000
+    assert rec["env_steps"] == 2 * 100_000 + g["env_steps"]  # the test's steps are counted too
 
 
 def test_diverged_and_error_outcomes_keep_the_message(tiny_plugin):
