@@ -427,25 +427,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _profile_specs(name: str) -> list[Any]:
-    from study import profiles, runner
-    from study.spec import Protocol
+    from study import profiles
 
-    prof = profiles.profile(name)
-    specs = []
-    for agent in prof.agents():
-        from study import registry
-
-        entry = registry.get(agent)
-        for task in prof.tasks:
-            if task not in entry.per_task:
-                continue
-            for seed in prof.seeds[task]:
-                specs.append(
-                    runner.build_spec(task, agent, seed, None, prof.budgets[task], Protocol())
-                )
-    if not specs:
-        raise ValueError(f"profile {name!r} has no runs: no registered method has paper_table=True")
-    return specs
+    return profiles.profile(name).specs()
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
@@ -514,6 +498,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         msg = str(err)
         print(msg if msg.startswith("study") else f"study: error: {msg}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `study list | head`: the reader left; not an error of ours
+        sys.stderr = open(os.devnull, "w")  # noqa: SIM115 - silence the interpreter's flush
+        return 0
 
 
 if __name__ == "__main__":

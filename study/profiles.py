@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from envs.tasks import unknown_name
 from study import registry
-from study.spec import Budgets
+from study.spec import Budgets, RunSpec
 
 __all__ = ["Profile", "PROFILES", "profile"]
 
@@ -40,6 +40,19 @@ class Profile:
     @property
     def tasks(self) -> list[str]:
         return list(self.seeds)
+
+    def specs(self) -> list[RunSpec]:
+        """Every run of the profile: each method on each of its tasks, with the task's seeds."""
+        from study import sweep  # late: sweep imports the runner, which needs the registry
+
+        out: list[RunSpec] = []
+        for task in self.tasks:
+            agents = [a for a in self.agents() if task in registry.get(a).per_task]
+            if agents:
+                out += sweep.plan([task], agents, self.seeds[task], budgets=self.budgets[task])
+        if not out:
+            raise ValueError(f"profile {self.name!r} has no runs: no method runs on its tasks")
+        return out
 
 
 PROFILES: dict[str, Profile] = {

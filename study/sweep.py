@@ -56,7 +56,6 @@ def plan(
     overrides: dict[str, str] | None = None,
     budgets: Budgets | None = None,
     protocol: RunProtocol | None = None,
-    budgets_for: Callable[[str], Budgets] | None = None,
 ) -> list[RunSpec]:
     """Every (task, agent, seed) spec, validated; ValueError on the first bad name or value.
 
@@ -70,9 +69,8 @@ def plan(
         for entry in entries:
             if t not in entry.per_task and (len(tasks) > 1 or len(agents) > 1):
                 continue
-            b = budgets_for(t) if budgets_for else budgets
             for seed in seeds:
-                specs.append(build_spec(t, entry.name, seed, overrides, b, protocol))
+                specs.append(build_spec(t, entry.name, seed, overrides, budgets, protocol))
     if not specs:
         raise ValueError("the sweep is empty: no agent among those given runs on those tasks")
     return specs
