@@ -173,10 +173,11 @@ def _scoped_overrides(sets: list[str], agents: Sequence[str]) -> dict[str, dict[
     for key, value in parsed.items():
         head, dot, rest = key.partition(".")
         if dot and head in per:
-            per[head][rest] = value
-        elif dot and not rest.replace("_", "").isalnum():
+            per[head][rest] = value  # scoped beats global, whatever the order
+        elif dot:  # parameter names have no dots: this is a scope naming no agent of the run
             raise ValueError(
-                f"--set {key}={value}: {head!r} is not one of the agents {list(agents)}"
+                f"--set {key}={value}: {head!r} is not one of the agents being run "
+                f"({', '.join(agents)})"
             )
         else:
             for a in agents:

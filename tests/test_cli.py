@@ -61,6 +61,7 @@ def populated(tmp_path):
         (["--tasks", "1a", "--agents", "q-mlp", "--set", "alhpa=0.2"], "did you mean 'alpha'"),
         (["--tasks", "1a", "--agents", "q-mlp", "--set", "alpha=fast"], "alpha='fast'"),
         (["--tasks", "1a", "--agents", "q-mlp", "--set", "hidden"], "expected key=value"),
+        (["--tasks", "1a", "--agents", "q-mlp", "--set", "rwg.batch=3"], "'rwg' is not one of"),
         (["--tasks", "1a", "--agents", "random", "--plugin", "no_such_mod"], "no_such_mod"),
         (["--tasks", "1a", "--agents", "random", "--workers", "0"], "'0'"),
     ],
@@ -74,6 +75,14 @@ def test_bad_input_is_one_line_and_touches_nothing(populated, capsys, args, frag
     assert len(lines) == 1, err
     assert fragment in lines[0] and "Traceback" not in err
     assert snapshot(populated) == before
+
+
+def test_scoped_overrides_apply_to_one_agent_only():
+    from study.cli import _scoped_overrides
+
+    per = _scoped_overrides(["q-mlp.alpha=0.3", "alpha=0.1", "batch=8"], ["q-mlp", "random"])
+    assert per["q-mlp"] == {"alpha": "0.3", "batch": "8"}
+    assert per["random"] == {"alpha": "0.1", "batch": "8"}
 
 
 def test_unwritable_results_folder(tmp_path, capsys):
