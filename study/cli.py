@@ -247,16 +247,22 @@ def _execute(specs, results, args) -> Any:
     return report
 
 
-def _write_reports(results, specs=None, plots: bool = True, command: str | None = None) -> None:
-    from study import collect, provenance, report
-
+def _load_records(results, specs=None) -> list[dict[str, Any]]:
+    """The folder's complete records (only ``specs``' if given), one per (task, agent, seed);
+    every other file in ``records/`` is named in a warning."""
     records, problems = results.scan()
     for problem in problems:
         _say(f"study: warning: {problem}")
     if specs is not None:
         keys = {s.key for s in specs}
         records = [r for r in records if r["key"] in keys]
-    records = _dedupe(records)
+    return _dedupe(records)
+
+
+def _write_reports(results, specs=None, plots: bool = True) -> None:
+    from study import collect, provenance, report
+
+    records = _load_records(results, specs)
     runs = collect.runs_frame(records)
     curves = collect.curves_frame(records)
     published = report.load_published()
@@ -276,7 +282,7 @@ def _write_reports(results, specs=None, plots: bool = True, command: str | None 
     lines = [
         f"# Provenance of `{out}`",
         "",
-        f"- command: `{command or provenance.command_line()}`",
+        f"- command: `{provenance.command_line()}`",
         f"- commit (reports): `{provenance.git_commit()}`",
         "- commit (runs, from the records): "
         + ", ".join(f"`{c}` ({n} runs)" for c, n in sorted(run_commits.items())),
@@ -333,6 +339,8 @@ def _results_dir(path: str | None, default: str):
 
 
 def cmd_list(args: argparse.Namespace) -> int:
+    import dataclasses
+
     import envs
     from study import registry
     from study.config import field_docs
@@ -349,8 +357,6 @@ def cmd_list(args: argparse.Namespace) -> int:
         mark = "  [paper Table 1]" if e.paper_table else ""
         print(f"  {name:<12} {e.kind:<10} {','.join(e.tasks):<12} {e.summary}{mark}")
         docs = field_docs(e.config_cls)
-        import dataclasses
-
         for f in dataclasses.fields(e.config_cls):
             values = {t: getattr(c, f.name) for t, c in e.per_task.items()}
             if len(set(map(repr, values.values()))) == 1:
@@ -374,10 +380,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     results = _results_dir(args.results, "runs")
     _execute(specs, results, args)
     _write_reports(results, specs, plots=True)
-    from study import report
-
-    runs = __import__("pandas").read_csv(results.path / "runs.csv")
-    print(report.table1(runs, report.load_published(), "md"))
+    print((results.path / "table.md").read_text())
     return 0
 
 
@@ -393,11 +396,7 @@ def _existing_results(path: str):
 def cmd_table(args: argparse.Namespace) -> int:
     from study import collect, report
 
-    rd = _existing_results(args.results)
-    records, problems = rd.scan()
-    for problem in problems:
-        _say(f"study: warning: {problem}")
-    runs = collect.runs_frame(_dedupe(records))
+    runs = collect.runs_frame(_load_records(_existing_results(args.results)))
     if args.format == "csv":
         sys.stdout.write(report.table1(runs, report.load_published(), "csv"))
     else:
@@ -410,10 +409,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from study import plots as plotting
 
     rd = _existing_results(args.results)
-    records, problems = rd.scan()
-    for problem in problems:
-        _say(f"study: warning: {problem}")
-    records = _dedupe(records)
+    records = _load_records(rd)
     out = Path(args.out) if args.out else rd.path / "plots"
     try:
         out.mkdir(parents=True, exist_ok=True)

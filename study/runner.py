@@ -106,10 +106,10 @@ class _Clock:
         return math.inf if self.budgets.max_steps is None else self.budgets.max_steps - self.steps
 
 
-def _episode(env, agent, clock: _Clock, learn: bool, max_steps: int, start=None) -> int:
+def _episode(env, agent, clock: _Clock, learn: bool, max_steps: int) -> int:
     """One episode; returns the time steps survived. Raises _Exhausted when a budget runs out
     mid-episode (after telling the agent the episode was cut)."""
-    obs, _ = env.reset(options=None if start is None else {"state": start})
+    obs, _ = env.reset()
     action = agent.begin_episode(obs, learn)
     survived = 0
     limit = min(max_steps, clock.steps_left)
@@ -193,12 +193,8 @@ def _warm_up(entry: registry.AgentEntry, task: Task, config: Any) -> None:
     if (entry.name, task.code) in _warmed:
         return
     env = NPoleCartEnv(task)
-    rollout_networks(
-        task,
-        NetworkShape.for_task(task, n_hidden=1),
-        np.zeros(NetworkShape.for_task(task, n_hidden=1).n_weights),
-        max_steps=2,
-    )
+    shape = NetworkShape.for_task(task, n_hidden=1)
+    rollout_networks(task, shape, np.zeros(shape.n_weights), max_steps=2)
     if entry.kind == "episodic":
         try:
             agent = entry.factory(task, config, np.random.default_rng(12345))
