@@ -60,7 +60,7 @@ import numpy as np
 from agents import chunk_memory as cm
 from agents import nca_map
 from agents import online_forest as of
-from agents.kernel_tools import new_stream, normal, uniform
+from agents.kernel_tools import argmax, egreedy, new_stream, normal, uniform
 from agents.representation import (
     RepresentationConfig,
     begin_window,
@@ -273,6 +273,8 @@ class ControllerState(NamedTuple):
     """The critic's input at (b_{t−1}, a_{t−1})."""
     grad: np.ndarray
     """Scratch: ∇J over the critic's input."""
+    jq: np.ndarray
+    """Scratch: J(b, a) over the greedy actor's candidate actions."""
     payload: np.ndarray
     """Scratch: a chunk's payload."""
     stream: np.ndarray
@@ -353,29 +355,29 @@ def _dj_da(st):  # pragma: no cover - compiled
     return g
 
 
+@numba.njit(cache=True)
+def _candidate(k, n_c):  # pragma: no cover - compiled
+    """The k-th of ``n_c`` evenly spaced actions over [−1, 1] (action units)."""
+    return -1.0 + 2.0 * k / (n_c - 1)
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _act_greedy(st, learn):  # pragma: no cover - compiled
     """The ``greedy`` actor: the best of the candidate actions under J(b, ·), ε-greedy in
     learning; writes it into b's action slot and returns J(b, a) (``mean`` bootstrap in
     learning: max_a J(b, a), the Q-learning target)."""
     n_b = st.b.shape[0] - 1
-    n_c = st.ist[_I_CAND]
-    best, j_best = 0, -np.inf
+    jq = st.jq
+    n_c = jq.shape[0]
     for k in range(n_c):
-        a = -1.0 + 2.0 * k / (n_c - 1)
-        _critic_input(st, a, 0.0, st.grad)
-        j = of.predict_one(st.critic, st.grad)
-        if j > j_best:
-            best, j_best = k, j
-    k = best
-    if learn and uniform(st.stream) < st.hp[_H_EPS]:
-        k = min(n_c - 1, int(uniform(st.stream) * n_c))
-    a = -1.0 + 2.0 * k / (n_c - 1)
+        _critic_input(st, _candidate(k, n_c), 0.0, st.grad)
+        jq[k] = of.predict_one(st.critic, st.grad)
+    best = argmax(jq)
+    k = egreedy(jq, st.hp[_H_EPS] if learn else 0.0, st.stream)
+    a = _candidate(k, n_c)
     st.b[n_b] = a
     _critic_input(st, a, 0.0, st.cx)
-    if k == best or (learn and st.ist[_I_MEANBOOT] == 1):
-        return j_best
-    return of.predict_one(st.critic, st.cx)
+    return jq[best] if learn and st.ist[_I_MEANBOOT] == 1 else jq[k]
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -550,6 +552,7 @@ class MemoryController:
             cx=np.zeros(n_c),
             cx_prev=np.zeros(n_c),
             grad=np.zeros(n_c),
+            jq=np.zeros(c.candidates if c.actor == "greedy" else 1),
             payload=np.zeros(cm.P_NEXT + n_obs),
             stream=new_stream(rng),
             ist=np.array(
