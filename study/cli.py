@@ -359,11 +359,14 @@ def _execute(specs, results, args) -> Any:
     return report
 
 
-def _load_records(results, specs=None, problems_out=None, all_out=None) -> list[dict[str, Any]]:
+def _load_records(
+    results, specs=None, problems_out=None, all_out=None, scanned=None
+) -> list[dict[str, Any]]:
     """The folder's complete records (only ``specs``' if given), one per (task, agent, seed);
     every other file in ``records/`` is named in a warning (and appended to ``problems_out``);
-    every complete record, unfiltered, is appended to ``all_out``."""
-    records, problems = results.scan()
+    every complete record, unfiltered, is appended to ``all_out``. ``scanned``: the folder's
+    ``scan()`` already made (by ``_existing_results``), so it is not read twice."""
+    records, problems = scanned if scanned is not None else results.scan()
     if all_out is not None:
         all_out.extend(records)
     for problem in problems:
@@ -376,7 +379,7 @@ def _load_records(results, specs=None, problems_out=None, all_out=None) -> list[
     return _dedupe(records)
 
 
-def _write_reports(results, specs=None, plots: bool = True, profile=None) -> None:
+def _write_reports(results, specs=None, plots: bool = True, profile=None, scanned=None) -> None:
     """Write a folder's tidy tables, Table-1-style tables, plots, packed records and provenance.
 
     With a ``profile`` (``study reproduce``), also the paper's Table 1 (``table1.md``, task 2b)
@@ -386,8 +389,8 @@ def _write_reports(results, specs=None, plots: bool = True, profile=None) -> Non
     from study import collect, provenance, registry, report
 
     problems: list[Any] = []
-    scanned: list[dict[str, Any]] = []
-    records = _load_records(results, specs, problems, scanned)
+    scanned_all: list[dict[str, Any]] = []
+    records = _load_records(results, specs, problems, scanned_all, scanned)
     runs = collect.runs_frame(records)
     curves = collect.curves_frame(records)
     published = report.load_published()
@@ -415,7 +418,7 @@ def _write_reports(results, specs=None, plots: bool = True, profile=None) -> Non
             )
             _atomic_write(out / name, text + warning)
             paper_files.append(name)
-    packed = results.pack(scanned)  # the scan above, not a second one
+    packed = results.pack(scanned_all)  # the scan above, not a second one
     written = []
     if plots and len(runs):
         from study import plots as plotting
@@ -565,6 +568,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _existing_results(path: str):
+    """The results folder at ``path`` and its ``scan()`` (records, problems), or a UsageError
+    naming what is missing; callers pass the scan on instead of reading the folder again."""
     from study.store import ResultsDir
 
     rd = ResultsDir(path)
@@ -588,12 +593,12 @@ def _existing_results(path: str):
             f"no complete records in {path!r}: its records folder is empty or every file in it is "
             "damaged (study report names them)"
         )
-    return rd
+    return rd, (records, _)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Reports from the records already in a folder (nothing is run)."""
-    results = _existing_results(args.results)
+    results, scanned = _existing_results(args.results)
     prof = None
     if args.profile is not None:
         from study import profiles
@@ -602,7 +607,7 @@ def cmd_report(args: argparse.Namespace) -> int:
             prof = profiles.profile(args.profile)
         except ValueError as err:
             raise UsageError(str(err)) from None
-    _write_reports(results, None, plots=True, profile=prof)
+    _write_reports(results, None, plots=True, profile=prof, scanned=scanned)
     print((results.path / ("table1.md" if prof else "table.md")).read_text())
     return 0
 
@@ -610,7 +615,8 @@ def cmd_report(args: argparse.Namespace) -> int:
 def cmd_table(args: argparse.Namespace) -> int:
     from study import collect, report
 
-    runs = collect.runs_frame(_load_records(_existing_results(args.results)))
+    rd, scanned = _existing_results(args.results)
+    runs = collect.runs_frame(_load_records(rd, scanned=scanned))
     if args.normalise_cpu:
         from study import provenance
 
@@ -632,8 +638,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from study import collect, report
     from study import plots as plotting
 
-    rd = _existing_results(args.results)
-    records = _load_records(rd)
+    rd, scanned = _existing_results(args.results)
+    records = _load_records(rd, scanned=scanned)
     out = Path(args.out) if args.out else rd.path / "plots"
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -376,8 +376,10 @@ def _claim_as_dispatched(
     for spec in todo:
         taken, others = claims.take([spec], done=recorded)
         report.claimed.update(others)
-        if not taken and not others:
+        if not taken and not others:  # recorded meanwhile: counted as the up-front skip is
+            record, _ = results.load(spec)
             report.skipped += 1
+            report.solved += bool(record is not None and record["solved"])
         yield from taken
 
 

@@ -313,6 +313,29 @@ def test_a_local_sweep_claims_each_run_as_it_dispatches_it(tmp_path, workers):
     assert rep.ran == len(specs) - 1 and list(rep.claimed) == [specs[-1].label]
 
 
+def test_a_run_another_sweep_records_meanwhile_is_skipped_and_its_solved_flag_counted(tmp_path):
+    """The summary line's solved count covers every run of the plan, also one that another
+    sweep recorded after this sweep started (found at dispatch, not at the up-front scan)."""
+    rd = ResultsDir(tmp_path / "res")
+    proto = Protocol(test_every=5, success_steps=20, trial_max_steps=20)
+    specs = sweep.plan(
+        ["1a"], ["random"], [1, 2, 3], budgets=Budgets(max_episodes=12), protocol=proto
+    )
+    from study import runner
+
+    theirs = runner.run(specs[-1])  # the other sweep's record of the last run: solved
+    assert theirs["solved"]
+
+    def other_sweep_writes(res):
+        if not rd.record_path(specs[-1]).exists():
+            rd.write(theirs)
+
+    rep = sweep.execute(specs, rd, progress=False, on_result=other_sweep_writes)
+    assert rep.ran == 2 and rep.skipped == 1
+    solved = sum(r["solved"] for r in rd.scan()[0])
+    assert solved == 3 and rep.solved == solved
+
+
 def test_two_sweeps_into_one_folder_run_each_spec_once(tmp_path):
     folder = tmp_path / "shared"
     cmd = [
