@@ -327,6 +327,74 @@ def test_interrupted_cli_sweep_resumes(tmp_path):
     assert recorded() == 40
 
 
+def _children(pid: int) -> list[int]:
+    """Live child processes of ``pid`` (Linux /proc)."""
+    from pathlib import Path
+
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG, /proc")
+def test_a_cli_sweep_killed_outright_leaves_no_workers_and_resumes(tmp_path):
+    """SIGKILL a real two-worker ``study run`` (no handler can run): its workers end with it,
+    every record it wrote reads back complete, its claims are taken over as stale, and the same
+    command runs only what is missing."""
+    import signal
+    import time
+
+    res = tmp_path / "killed"
+    cmd = [
+        sys.executable, "-m", "study.cli", "run", "--tasks", "1a,1b", "--agents", "random",
+        "--seeds", "0-29", "--results", str(res), "--workers", "2", "--max-episodes", "300",
+        "--no-progress",
+    ]  # fmt: skip
+
+    def recorded() -> int:
+        return len([p for p in (res / "records").glob("*.json") if not p.name.startswith(".")])
+
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    deadline = time.time() + 240
+    while time.time() < deadline and not ((res / "records").is_dir() and recorded() >= 3):
+        time.sleep(0.05)
+    workers = _children(proc.pid)
+    proc.send_signal(signal.SIGKILL)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == -signal.SIGKILL, err
+    if recorded() == 60:
+        pytest.skip("the sweep finished before the signal: nothing to resume")
+    assert workers, "the sweep had no worker processes to check"
+    deadline = time.time() + 10
+    while time.time() < deadline and any(_children(proc.pid) + [w for w in workers if _alive(w)]):
+        time.sleep(0.1)
+    assert [w for w in workers if _alive(w)] == []
+    done = recorded()
+    from study.store import ResultsDir
+
+    records, problems = ResultsDir(res).scan()
+    assert len(records) == done and [p for p in problems if "not a record" not in p.reason] == []
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert f"{done} already recorded" in out.stderr and "claimed" not in out.stderr
+    assert recorded() == 60
+
+
+def _alive(pid: int) -> bool:
+    from pathlib import Path
+
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
 def test_report_rewrites_tables_from_the_records_without_running(populated, capsys):
     for name in ("table.md", "runs.csv", "PROVENANCE.md"):
         (populated / name).unlink()
