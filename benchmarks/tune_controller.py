@@ -37,7 +37,21 @@ OUT = ROOT / "results" / "memory-controller-tuning"
 TUNING_SEEDS = (1000, 1001, 1002)
 
 
-def space(trial) -> dict:
+def space(trial, reading: str = "gradient") -> dict:
+    """The search space of a reading (``agents.memory_controller``'s ``actor`` switch)."""
+    if reading == "greedy":
+        return {
+            "gamma": trial.suggest_float("gamma", 0.8, 0.995),
+            "epsilon": trial.suggest_float("epsilon", 0.01, 0.2, log=True),
+            "min_samples": trial.suggest_int("min_samples", 30, 1000, log=True),
+            "max_nodes": trial.suggest_categorical("max_nodes", [63, 255, 1023]),
+            "forgetting": trial.suggest_float("forgetting", 0.99, 1.0),
+            "beta": trial.suggest_float("beta", 0.0, 0.2),
+            "recall_k": trial.suggest_int("recall_k", 1, 8),
+            "capacity": trial.suggest_categorical("capacity", [300, 1000, 3000]),
+            "critic_inputs": trial.suggest_categorical("critic_inputs", ["linear", "bilinear"]),
+            "candidates": trial.suggest_categorical("candidates", [2, 3, 5]),
+        }
     return {
         "gamma": trial.suggest_float("gamma", 0.8, 0.99),
         "actor_rate": trial.suggest_float("actor_rate", 0.1, 10.0, log=True),
@@ -74,6 +88,13 @@ def main() -> None:
     ap.add_argument("--cpu", type=float, default=120.0, help="CPU s cap per run")
     ap.add_argument("--agent", default="memory-controller")
     ap.add_argument(
+        "--reading",
+        choices=("gradient", "greedy"),
+        default="gradient",
+        help="the actor reading whose parameters are searched (its trials file is "
+        "trials-<task>[-greedy].csv)",
+    )
+    ap.add_argument(
         "--summarize",
         metavar="COMMAND",
         help="write BEST-<task>.md from the trials already in trials-<task>.csv (a search "
@@ -81,14 +102,15 @@ def main() -> None:
     )
     args = ap.parse_args()
     OUT.mkdir(parents=True, exist_ok=True)
-    out_csv = OUT / f"trials-{args.task}.csv"
+    tag = args.task if args.reading == "gradient" else f"{args.task}-{args.reading}"
+    out_csv = OUT / f"trials-{tag}.csv"
     if args.summarize:
-        summarize(args.task, out_csv, args.summarize)
+        summarize(tag, out_csv, args.summarize)
         return
     rows: list[dict] = []
 
     def objective(trial) -> float:
-        params = space(trial)
+        params = {"actor": args.reading, **space(trial, args.reading)}
         scores = []
         for seed in TUNING_SEEDS:
             spec = runner.build_spec(
@@ -124,8 +146,8 @@ def main() -> None:
         ["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT
     ).stdout.strip()
     best = study.best_trial
-    (OUT / f"BEST-{args.task}.md").write_text(
-        f"# Memory controller: tuning search on {args.task}\n\n"
+    (OUT / f"BEST-{tag}.md").write_text(
+        f"# Memory controller: tuning search on {args.task} ({args.reading} reading)\n\n"
         f"- command: `python benchmarks/tune_controller.py {' '.join(sys.argv[1:])}`\n"
         f"- commit: `{commit}`\n- finished: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}\n"
         f"- tuning seeds: {', '.join(map(str, TUNING_SEEDS))} (reported runs use 0-49)\n"
