@@ -63,9 +63,9 @@ def _note(module: str) -> str:
 
 
 @dataclass(frozen=True)
-class PPOConfig:
-    """PPO (Schulman et al. 2017) with SB3's MlpPolicy; defaults: rl-baselines3-zoo
-    ``hyperparams/ppo.yml``, ``CartPole-v1`` (tuned)."""
+class _PPOFamily:
+    """The fields PPO and RecurrentPPO share, with their rl-baselines3-zoo values (the zoo gives
+    both the same ones: ``hyperparams/ppo.yml`` CartPole-v1, ``ppo_lstm.yml`` CartPoleNoVel-v1)."""
 
     n_envs: int = 8
     """Vectorised learning envs (zoo: 8)."""
@@ -85,10 +85,6 @@ class PPOConfig:
     """Initial learning rate, decayed linearly to 0 (zoo: lin_0.001)."""
     clip_range: float = 0.2
     """Initial clip range, decayed linearly to 0 (zoo: lin_0.2)."""
-    net_arch: tuple[int, ...] = (64, 64)
-    """Hidden layers of the policy and value MLPs (SB3's default; the zoo sets none)."""
-    frame_stack: int = 1
-    """Observations stacked (VecFrameStack); 4 on the velocity-free tasks 1b, 2b (decision)."""
     actions: tuple[float, ...] = (-10.0, 10.0)
     """Discrete forces, newtons (CartPole-v1's ±10 N)."""
     schedule_steps: int = 100_000
@@ -99,28 +95,21 @@ class PPOConfig:
 
 
 @dataclass(frozen=True)
-class RecurrentPPOConfig:
+class PPOConfig(_PPOFamily):
+    """PPO (Schulman et al. 2017) with SB3's MlpPolicy; defaults: rl-baselines3-zoo
+    ``hyperparams/ppo.yml``, ``CartPole-v1`` (tuned)."""
+
+    net_arch: tuple[int, ...] = (64, 64)
+    """Hidden layers of the policy and value MLPs (SB3's default; the zoo sets none)."""
+    frame_stack: int = 1
+    """Observations stacked (VecFrameStack); 4 on the velocity-free tasks 1b, 2b (decision)."""
+
+
+@dataclass(frozen=True)
+class RecurrentPPOConfig(_PPOFamily):
     """RecurrentPPO (sb3-contrib) with MlpLstmPolicy; defaults: rl-baselines3-zoo
     ``hyperparams/ppo_lstm.yml``, ``CartPoleNoVel-v1`` (tuned; its VecNormalize left out)."""
 
-    n_envs: int = 8
-    """Vectorised learning envs (zoo: 8)."""
-    n_steps: int = 32
-    """Steps per env per rollout (zoo: 32)."""
-    batch_size: int = 256
-    """Minibatch size (zoo: 256)."""
-    n_epochs: int = 20
-    """Epochs over each rollout (zoo: 20)."""
-    gamma: float = 0.98
-    """Discount (zoo: 0.98)."""
-    gae_lambda: float = 0.8
-    """GAE lambda (zoo: 0.8)."""
-    ent_coef: float = 0.0
-    """Entropy coefficient (zoo: 0.0)."""
-    learning_rate: float = 1e-3
-    """Initial learning rate, decayed linearly to 0 (zoo: lin_0.001)."""
-    clip_range: float = 0.2
-    """Initial clip range, decayed linearly to 0 (zoo: lin_0.2)."""
     lstm_hidden_size: int = 64
     """LSTM units (zoo: 64)."""
     enable_critic_lstm: bool = True
@@ -128,13 +117,6 @@ class RecurrentPPOConfig:
     net_arch: tuple[int, ...] = (64,)
     """Hidden layers after the LSTM, policy and value alike (zoo: pi=[64], vf=[64]); ReLU,
     no orthogonal init (zoo: activation_fn=nn.ReLU, ortho_init=False)."""
-    actions: tuple[float, ...] = (-10.0, 10.0)
-    """Discrete forces, newtons (CartPole's ±10 N)."""
-    schedule_steps: int = 100_000
-    """Schedule length when the run has no step budget (zoo n_timesteps: 1e5)."""
-
-    def __post_init__(self) -> None:
-        _check_common(self)
 
     @property
     def frame_stack(self) -> int:
