@@ -25,17 +25,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
-import statistics
-import subprocess
 import time
-from pathlib import Path
+from functools import partial
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from _common import RESULTS, ROOT, emit, ratio_to_cartpole, stamp  # noqa: E402
 
 import envs  # noqa: E402
 from envs._kernels import FAILED  # noqa: E402
@@ -44,8 +41,7 @@ from study import registry, runner  # noqa: E402
 from study.fastloop import run_steps  # noqa: E402
 from study.spec import Budgets  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
-OUT = Path(__file__).with_name("results") / "bench_agents.md"
+OUT = RESULTS / "bench_agents.md"
 
 #: method -> (ratio goal, the results folder its 1b runs are in, published CPU s on 1b)
 GOALS = {
@@ -62,18 +58,6 @@ STEPS = 200_000
 CABA_STEPS = 2_000
 
 
-def cartpole_step_s(steps: int) -> float:
-    """Seconds per bare ``CartPole-v1`` step (alternating actions; reset on termination)."""
-    env = gym.make("CartPole-v1")
-    env.reset(seed=0)
-    t0 = time.process_time()
-    for i in range(steps):
-        _, _, terminated, truncated, _ = env.step(i & 1)
-        if terminated or truncated:
-            env.reset()
-    return (time.process_time() - t0) / steps
-
-
 def method_step_s(agent: str, door: str, steps: int) -> float:
     spec = runner.build_spec("1b", agent, 0, budgets=Budgets(max_steps=steps))
     record = runner.run(spec, door=door)
@@ -85,21 +69,14 @@ def measure(agents: list[str], repeats: int, steps: int) -> list[dict]:
     for agent in agents:
         for door in ("episode", "step"):
             method_step_s(agent, door, 2_000)  # compile, warm caches
-            ratios, ours, theirs = [], [], []
-            for _ in range(repeats):
-                c1 = cartpole_step_s(20_000)
-                m = method_step_s(agent, door, steps)
-                c2 = cartpole_step_s(20_000)
-                ratios.append(m / ((c1 + c2) / 2))
-                ours.append(m)
-                theirs.append((c1 + c2) / 2)
+            m, c, ratio = ratio_to_cartpole(partial(method_step_s, agent, door, steps), repeats)
             rows.append(
                 {
                     "method": agent,
                     "door": door,
-                    "us_per_step": 1e6 * statistics.median(ours),
-                    "cartpole_us": 1e6 * statistics.median(theirs),
-                    "ratio": statistics.median(ratios),
+                    "us_per_step": 1e6 * m,
+                    "cartpole_us": 1e6 * c,
+                    "ratio": ratio,
                     "goal": GOALS[agent][0] if door == "episode" else None,
                 }
             )
@@ -147,18 +124,16 @@ def caba_with_cases(repeats: int, steps: int, n_cases: int = 10_000, seed: int =
         if filled > 50_000_000:
             raise RuntimeError(f"the memory holds {agent.n_cases} cases after {filled} steps")
     start = agent.n_cases
-    ratios, ours = [], []
-    for _ in range(repeats):
-        c1 = cartpole_step_s(20_000)
+
+    def learning_step_s() -> float:
         t0 = time.process_time()
         drive(env, agent, steps)
-        m = (time.process_time() - t0) / steps
-        c2 = cartpole_step_s(20_000)
-        ours.append(m)
-        ratios.append(m / ((c1 + c2) / 2))
+        return (time.process_time() - t0) / steps
+
+    m, _, ratio = ratio_to_cartpole(learning_step_s, repeats)
     return {
-        "us_per_step": 1e6 * statistics.median(ours),
-        "ratio": statistics.median(ratios),
+        "us_per_step": 1e6 * m,
+        "ratio": ratio,
         "fill_steps": filled,
         "cases_start": start,
         "cases_end": agent.n_cases,
@@ -200,14 +175,10 @@ def main() -> None:
         caba = caba_with_cases(repeats, CABA_STEPS)
     solves = {a: solve_cpu(a) for a in agents}
 
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
-    ).stdout.strip()
     lines = [
         "# Value-function methods: CPU per environment step, as ratios to CartPole-v1",
         "",
-        f"`python benchmarks/bench_agents.py` at commit {commit}, {platform.processor() or ''} "
-        f"{platform.machine()}, Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}.",
+        stamp(__file__),
         f"Task 1b, seed 0, {STEPS:,} environment steps per timed run (learning and tests), "
         f"median of {repeats} runs, each between two 20,000-step blocks of gymnasium's "
         "CartPole-v1 `step()`.",
@@ -253,12 +224,7 @@ def main() -> None:
             f"| {a} | {s['runs']} | {s['solved']} | {s['median_cpu_s']:.1f} | {pub} | "
             f"{'' if goal is None else f'{goal:,.1f}'} | {met} |"
         )
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if not args.quick:
-        OUT.parent.mkdir(exist_ok=True)
-        OUT.write_text(text)
-        print(f"wrote {OUT}")
+    emit("\n".join(lines) + "\n", OUT, write=not args.quick)
 
 
 if __name__ == "__main__":

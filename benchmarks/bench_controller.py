@@ -23,39 +23,24 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import statistics
-import subprocess
 import time
-from pathlib import Path
+from functools import partial
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
+from _common import RESULTS, between_cartpole, commit, emit, medians  # noqa: E402
 from bench_agents import drive  # noqa: E402  (same folder: the whole-episode driver)
 
 import envs  # noqa: E402
 from envs.cartpole import NPoleCartEnv  # noqa: E402
 from study import registry  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
-OUT = Path(__file__).with_name("results") / "bench_controller.md"
+OUT = RESULTS / "bench_controller.md"
 GOAL_LEARN_US = 100.0
 GOAL_GREEDY_US = 20.0
 WARM = 20_000
 STEPS = 20_000
-
-
-def cartpole_step_s(steps: int) -> float:
-    """Seconds per bare ``CartPole-v1`` step (alternating actions; reset on termination)."""
-    env = gym.make("CartPole-v1")
-    env.reset(seed=0)
-    t0 = time.process_time()
-    for i in range(steps):
-        _, _, terminated, truncated, _ = env.step(i & 1)
-        if terminated or truncated:
-            env.reset()
-    return (time.process_time() - t0) / steps
 
 
 def controller_step_s(task_code: str, warm: int, steps: int) -> tuple[float, float, dict]:
@@ -83,23 +68,17 @@ def controller_step_s(task_code: str, warm: int, steps: int) -> tuple[float, flo
 
 def measure(task_code: str, repeats: int, warm: int, steps: int) -> dict:
     controller_step_s(task_code, 200, 200)  # compile, warm caches
-    learn, greedy, cart, facts = [], [], [], {}
-    for _ in range(repeats):
-        c1 = cartpole_step_s(20_000)
-        ls, gs, facts = controller_step_s(task_code, warm, steps)
-        c2 = cartpole_step_s(20_000)
-        learn.append(ls)
-        greedy.append(gs)
-        cart.append((c1 + c2) / 2)
-    c = statistics.median(cart)
+    runs, cart = between_cartpole(partial(controller_step_s, task_code, warm, steps), repeats)
+    learn_s, c, learn_ratio = medians([ls for ls, _, _ in runs], cart)
+    greedy_s, _, greedy_ratio = medians([gs for _, gs, _ in runs], cart)
     row = {
         "task": task_code,
-        "learn_us": 1e6 * statistics.median(learn),
-        "greedy_us": 1e6 * statistics.median(greedy),
+        "learn_us": 1e6 * learn_s,
+        "greedy_us": 1e6 * greedy_s,
         "cartpole_us": 1e6 * c,
-        "learn_ratio": statistics.median(ls / cc for ls, cc in zip(learn, cart)),
-        "greedy_ratio": statistics.median(gs / cc for gs, cc in zip(greedy, cart)),
-        **facts,
+        "learn_ratio": learn_ratio,
+        "greedy_ratio": greedy_ratio,
+        **runs[-1][2],  # the facts of the last repeat
     }
     print(row, flush=True)
     return row
@@ -113,15 +92,10 @@ def main() -> None:
     repeats = 1 if args.quick else 3
     warm, steps = (2_000, 2_000) if args.quick else (WARM, STEPS)
     rows = [measure(t, repeats, warm, steps) for t in ("1b", "2b")]
-    if args.quick:
-        return
-    commit = subprocess.run(
-        ["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT
-    ).stdout.strip()
     lines = [
         "# Memory controller: cost per environment step",
         "",
-        f"- command: `python benchmarks/bench_controller.py`; commit `{commit}`",
+        f"- command: `python benchmarks/bench_controller.py`; commit `{commit(short=False)}`",
         f"- machine: {platform.machine()}, {platform.python_version()}, "
         f"{os.cpu_count()} CPUs (shared with other jobs: ratios are the figures that travel)",
         f"- default config, seed 0; {warm:,} learning steps of warm-up, then {steps:,} learning "
@@ -141,8 +115,7 @@ def main() -> None:
             f"{r['cartpole_us']:.1f} | {r['chunks']}/{r['capacity']} | {r['nca_refits']} | "
             f"{r['critic_leaves']} |"
         )
-    OUT.write_text("\n".join(lines) + "\n")
-    print(OUT.read_text())
+    emit("\n".join(lines) + "\n", OUT, write=not args.quick)
 
 
 if __name__ == "__main__":

@@ -22,19 +22,19 @@ import statistics
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import gymnasium as gym  # noqa: E402
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
+from _common import RESULTS, ROOT, commit, emit, utc_now  # noqa: E402
 
 import envs  # noqa: E402
 from envs.reference import lqr_policy  # noqa: E402
 from envs.rollout import LANES, rollout_networks  # noqa: E402
 
-OUT = Path(__file__).with_name("results") / "bench_envs.md"
+OUT = RESULTS / "bench_envs.md"
 
 
 def step_loop(env, push, steps: int, theta: int, theta_dot: int) -> float:
@@ -88,12 +88,12 @@ def bench_batched(repeats: int, networks: int, max_steps: int) -> dict[str, list
 
 
 def git_commit() -> str:
-    try:
-        head = subprocess.check_output(["git", "rev-parse", "--short", "HEAD"], text=True).strip()
-        dirty = subprocess.call(["git", "diff", "--quiet", "HEAD", "--", "envs"]) != 0
-        return head + (" (envs/ modified)" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
+    """The commit, flagged when ``envs/`` (what is measured) differs from it."""
+    head = commit()
+    if head == "unknown":
+        return head
+    dirty = subprocess.call(["git", "diff", "--quiet", "HEAD", "--", "envs"], cwd=ROOT) != 0
+    return head + (" (envs/ modified)" if dirty else "")
 
 
 def main() -> int:
@@ -109,7 +109,7 @@ def main() -> int:
         "# Environment speed (`benchmarks/bench_envs.py`)",
         "",
         f"- command: `python benchmarks/bench_envs.py{' --quick' if args.quick else ''}`",
-        f"- commit: {git_commit()}; date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}",
+        f"- commit: {git_commit()}; date: {utc_now()}",
         f"- machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; "
         f"Python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}, "
         f"gymnasium {gym.__version__}",
@@ -153,12 +153,7 @@ def main() -> int:
         f"(median {med(two):.2f} M steps/s with {LANES} lanes).",
         "",
     ]
-    text = "\n".join(lines)
-    print(text)
-    if not args.quick:
-        OUT.parent.mkdir(parents=True, exist_ok=True)
-        OUT.write_text(text)
-        print(f"wrote {OUT}", file=sys.stderr)
+    emit("\n".join(lines), OUT, write=not args.quick)
     return 0 if all(verdict) else 1
 
 

@@ -21,15 +21,13 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
+from _common import RESULTS, commit, emit, utc_now  # noqa: E402
 from sklearn.datasets import make_friedman1  # noqa: E402
 
 from agents.online_forest import (  # noqa: E402
@@ -40,16 +38,7 @@ from agents.online_forest import (  # noqa: E402
     prequential,
 )
 
-OUT = Path(__file__).with_name("results") / "bench_forest.md"
-
-
-def _git_commit() -> str:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
+OUT = RESULTS / "bench_forest.md"
 
 
 def bench(n: int, block: int, seed: int = 0) -> dict:
@@ -127,8 +116,7 @@ def report(r: dict, command: str) -> str:
         "# On-line forest speed (`benchmarks/bench_forest.py`)",
         "",
         f"- command: `{command}`",
-        f"- commit: {_git_commit()} (plus uncommitted `agents/online_forest.py`); date: "
-        + time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        f"- commit: {commit()} (plus uncommitted `agents/online_forest.py`); date: {utc_now()}",
         f"- machine: {platform.machine()}, {os.cpu_count()} cores (shared); Python "
         f"{platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}, "
         f"river {river.__version__}",
@@ -184,11 +172,7 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     r = bench(n=1000, block=500) if args.quick else bench(n=5000, block=1000)
     text = report(r, "python benchmarks/bench_forest.py" + (" --quick" if args.quick else ""))
-    print(text)
-    if not args.quick:
-        OUT.parent.mkdir(parents=True, exist_ok=True)
-        OUT.write_text(text, encoding="utf-8")
-        print(f"wrote {OUT}", file=sys.stderr)
+    emit(text, OUT, write=not args.quick)
 
 
 if __name__ == "__main__":

@@ -26,24 +26,20 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import platform
 import statistics
-import subprocess
 import time
-from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from _common import RESULTS, ROOT, cartpole_step_s, emit, stamp  # noqa: E402
 
 from agents import cma_es, cosyne  # noqa: E402
 from study import runner  # noqa: E402
 from study.spec import Budgets  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
-OUT = Path(__file__).with_name("results") / "bench_neuroevolution.md"
+OUT = RESULTS / "bench_neuroevolution.md"
 
 #: method -> (its search class, its results folder)
 METHODS = {"cosyne": (cosyne.CoSyNE, "results/cosyne"), "cma-es": (cma_es.CMAES, "results/cma-es")}
@@ -51,18 +47,6 @@ METHODS = {"cosyne": (cosyne.CoSyNE, "results/cosyne"), "cma-es": (cma_es.CMAES,
 NETWORKS = 3_000
 #: Published CPU seconds (Gomez et al. 2008 Tables 1-3; none for 2b).
 PUBLISHED_CPU = {("cosyne", "1a"): 1.0, ("cosyne", "1b"): 2.0, ("cosyne", "2a"): 4.0}
-
-
-def cartpole_step_s(steps: int = 20_000) -> float:
-    """Seconds per bare ``CartPole-v1`` step (alternating actions; reset on termination)."""
-    env = gym.make("CartPole-v1")
-    env.reset(seed=0)
-    t0 = time.process_time()
-    for i in range(steps):
-        _, _, terminated, truncated, _ = env.step(i & 1)
-        if terminated or truncated:
-            env.reset()
-    return (time.process_time() - t0) / steps
 
 
 def timed_run(agent: str, seed: int) -> dict[str, float]:
@@ -134,15 +118,10 @@ def main() -> None:
     seeds = range(2 if args.quick else 5)
     runner.warm_up(runner.build_spec("2b", "cosyne", 0))
     runner.warm_up(runner.build_spec("2b", "cma-es", 0))
-    lines = []
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
-    ).stdout.strip()
-    lines += [
+    lines = [
         "# Neuroevolution anchors: where the CPU time goes, and CPU seconds to solve",
         "",
-        f"`python benchmarks/bench_neuroevolution.py` at commit {commit}, {platform.machine()}, "
-        f"Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}.",
+        stamp(__file__, processor=False),
         f"Task 2b, seeds {seeds.start}-{seeds.stop - 1}, {NETWORKS:,} networks per run at most "
         "(a run stops at its success); sums over the seeds.",
         "",
@@ -188,11 +167,7 @@ def main() -> None:
                 f"{'inf' if math.isinf(r.median) else f'{r.median:.2f}'} | "
                 f"{r.solved_median:.2f} | {'—' if pub is None else f'{pub:g}'} |"
             )
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if not args.quick:
-        OUT.write_text(text)
-        print(f"wrote {OUT.relative_to(ROOT)}")
+    emit("\n".join(lines) + "\n", OUT, write=not args.quick)
 
 
 if __name__ == "__main__":

@@ -17,20 +17,16 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
-import subprocess
-import time
-from pathlib import Path
+from functools import partial
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from bench_agents import cartpole_step_s  # noqa: E402 - the same CartPole-v1 timing
+from _common import RESULTS, between_cartpole, emit, stamp  # noqa: E402
 
 from study import registry, runner  # noqa: E402
 from study.spec import Budgets  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
-OUT = Path(__file__).with_name("results") / "bench_sb3.md"
+OUT = RESULTS / "bench_sb3.md"
 STEPS = 10_000
 CASES = [(m, t) for m in ("ppo", "recurrent-ppo", "dqn") for t in ("1a", "1b")]
 
@@ -40,10 +36,8 @@ def measure(steps: int) -> list[dict]:
     for agent, task in CASES:
         warm = runner.build_spec(task, agent, 1, budgets=Budgets(max_steps=500))
         runner.run(warm)
-        c1 = cartpole_step_s(20_000)
         spec = runner.build_spec(task, agent, 0, budgets=Budgets(max_steps=steps))
-        rec = runner.run(spec)
-        c2 = cartpole_step_s(20_000)
+        [rec], [cart] = between_cartpole(partial(runner.run, spec), 1)
         n = rec["env_steps"]
         rows.append(
             {
@@ -54,7 +48,7 @@ def measure(steps: int) -> list[dict]:
                 "outcome": rec["outcome"],
                 "cpu_per_M": rec["cpu_s"] / n * 1e6,
                 "wall_per_M": rec["wall_s"] / n * 1e6,
-                "ratio": rec["cpu_s"] / n / ((c1 + c2) / 2),
+                "ratio": rec["cpu_s"] / n / cart,
             }
         )
         print(rows[-1], flush=True)
@@ -68,19 +62,16 @@ def main() -> None:
     registry.load_builtin()
     steps = 5_000 if args.quick else STEPS
     rows = measure(steps)
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
-    ).stdout.strip()
     import stable_baselines3
     import torch
 
     lines = [
         "# stable-baselines3 methods: CPU and wall seconds per million environment steps",
         "",
-        f"`python benchmarks/bench_sb3.py` at commit {commit}, {platform.processor() or ''} "
-        f"{platform.machine()}, Python {platform.python_version()}, stable-baselines3 "
-        f"{stable_baselines3.__version__}, torch {torch.__version__}, "
-        f"{time.strftime('%Y-%m-%d')}.",
+        stamp(
+            __file__,
+            f"stable-baselines3 {stable_baselines3.__version__}, torch {torch.__version__}",
+        ),
         f"One run of {steps:,} environment steps per row (seed 0, default config, learning and "
         "tests), after a warm-up run; **extrapolated** ×10⁶/steps from that short run (early "
         "learning phase). Wall seconds are on a machine shared by several processes (2 cores), "
@@ -95,12 +86,7 @@ def main() -> None:
             f"| {r['agent']} | {r['task']} | {r['steps']:,} | {r['episodes']:,} | "
             f"{r['cpu_per_M']:,.0f} | {r['wall_per_M']:,.0f} | {r['ratio']:,.0f} |"
         )
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if not args.quick:
-        OUT.parent.mkdir(exist_ok=True)
-        OUT.write_text(text)
-        print(f"wrote {OUT}")
+    emit("\n".join(lines) + "\n", OUT, write=not args.quick)
 
 
 if __name__ == "__main__":

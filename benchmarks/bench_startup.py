@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from _common import ROOT, commit, utc_now
 
 
 def once(folder: Path) -> tuple[float, float]:
@@ -38,9 +38,7 @@ def once(folder: Path) -> tuple[float, float]:
 
 
 def main() -> None:
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
-    ).stdout.strip()
+    head = commit()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(5):
@@ -49,10 +47,7 @@ def main() -> None:
             rows.append((i, wall, cpu, load))
     warm = [w for i, w, _, _ in rows if i > 0]
     print("# Start-up of a one-episode run (`benchmarks/bench_startup.py`)\n")
-    print(
-        f"- command: `python benchmarks/bench_startup.py`; commit {commit}; "
-        f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}"
-    )
+    print(f"- command: `python benchmarks/bench_startup.py`; commit {head}; {utc_now()}")
     print(f"- machine: {os.cpu_count()} cores; Python {sys.version.split()[0]}\n")
     print("| run | wall s | CPU s | load average before |")
     print("|--:|--:|--:|--:|")

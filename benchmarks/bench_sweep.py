@@ -30,10 +30,10 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
-OUT = Path(__file__).with_name("results") / "bench_sweep.md"
-ROOT = Path(__file__).resolve().parent.parent
+from _common import RESULTS, ROOT, commit, emit, utc_now
+
+OUT = RESULTS / "bench_sweep.md"
 RUNS = 8
 TARGET = 1.8
 CONFIGS = {
@@ -123,15 +123,10 @@ def main() -> None:
     long_rows = bench(long_budget)
     print(f"short sweep: {RUNS} q-mlp runs on 1a, 300 episodes each")
     short_rows = bench(short_budget)
-    if opts.quick:
-        return
 
     import distributed
     import numba
 
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
-    ).stdout.strip()
     ratios = {
         name: long_rows["local, 1 worker"]["wall"] / r["wall"]
         for name, r in long_rows.items()
@@ -146,8 +141,7 @@ def main() -> None:
         "# Sweep throughput (`benchmarks/bench_sweep.py`)",
         "",
         "- command: `python benchmarks/bench_sweep.py`",
-        f"- commit: {commit} (+ uncommitted work); date: "
-        f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}",
+        f"- commit: {commit()} (+ uncommitted work); date: {utc_now()}",
         f"- machine: {platform.machine()}, {os.cpu_count()} cores, **shared with other jobs** "
         f"(load average in the table); Python {platform.python_version()}, "
         f"numba {numba.__version__}, distributed {distributed.__version__}",
@@ -178,9 +172,7 @@ def main() -> None:
         "cores used, or rerun on an idle machine.",
         "",
     ]
-    OUT.parent.mkdir(exist_ok=True)
-    OUT.write_text("\n".join(lines))
-    print(f"wrote {OUT}")
+    emit("\n".join(lines), OUT, write=not opts.quick)
 
 
 if __name__ == "__main__":

@@ -19,21 +19,16 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
-import statistics
-import subprocess
-import time
-from pathlib import Path
+from functools import partial
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from bench_agents import cartpole_step_s  # noqa: E402 - the same CartPole-v1 timing
+from _common import RESULTS, between_cartpole, emit, medians, stamp  # noqa: E402
 
 from study import registry, runner  # noqa: E402
 from study.spec import Budgets  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
-OUT = Path(__file__).with_name("results") / "bench_vaps.md"
+OUT = RESULTS / "bench_vaps.md"
 GOAL = 0.35
 STEPS = 200_000
 
@@ -48,23 +43,16 @@ def measure(repeats: int, steps: int) -> list[dict]:
     rows = []
     for task, door in (("1b", "episode"), ("1b", "step"), ("2a", "episode")):
         method_step_s(task, door, 2_000)  # compile, warm caches
-        ratios, ours, theirs = [], [], []
-        episodes = 0
-        for _ in range(repeats):
-            c1 = cartpole_step_s(20_000)
-            m, episodes = method_step_s(task, door, steps)
-            c2 = cartpole_step_s(20_000)
-            ratios.append(m / ((c1 + c2) / 2))
-            ours.append(m)
-            theirs.append((c1 + c2) / 2)
+        runs, cart = between_cartpole(partial(method_step_s, task, door, steps), repeats)
+        m, c, ratio = medians([s for s, _ in runs], cart)
         rows.append(
             {
                 "task": task,
                 "door": door,
-                "episodes": episodes,
-                "us_per_step": 1e6 * statistics.median(ours),
-                "cartpole_us": 1e6 * statistics.median(theirs),
-                "ratio": statistics.median(ratios),
+                "episodes": runs[-1][1],  # the learning trials of the last repeat
+                "us_per_step": 1e6 * m,
+                "cartpole_us": 1e6 * c,
+                "ratio": ratio,
                 "goal": GOAL if door == "episode" else None,
             }
         )
@@ -80,14 +68,10 @@ def main() -> None:
     repeats = 1 if args.quick else 3
     steps = 20_000 if args.quick else STEPS
     rows = measure(repeats, steps)
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
-    ).stdout.strip()
     lines = [
         "# VAPS: CPU per environment step, as a ratio to CartPole-v1",
         "",
-        f"`python benchmarks/bench_vaps.py` at commit {commit}, {platform.processor() or ''} "
-        f"{platform.machine()}, Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}.",
+        stamp(__file__),
         f"Seed 0, {steps:,} environment steps per timed run (learning and tests), default "
         f"config, median of {repeats} runs, each between two 20,000-step blocks of "
         "gymnasium's CartPole-v1 `step()`.",
@@ -103,12 +87,7 @@ def main() -> None:
             f"| {r['task']} | {r['door']} | {r['episodes']:,} | {r['us_per_step']:.2f} | "
             f"{r['cartpole_us']:.2f} | {r['ratio']:.2f} | {goal} | {met} |"
         )
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if not args.quick:
-        OUT.parent.mkdir(exist_ok=True)
-        OUT.write_text(text)
-        print(f"wrote {OUT}")
+    emit("\n".join(lines) + "\n", OUT, write=not args.quick)
 
 
 if __name__ == "__main__":

@@ -23,8 +23,8 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+from _common import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from study import profiles, registry  # noqa: E402

@@ -19,20 +19,18 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from _common import ROOT, commit, utc_now  # noqa: E402
 
 from study import runner  # noqa: E402
 from study.spec import Budgets  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "results" / "memory-controller-tuning"
 TUNING_SEEDS = (1000, 1001, 1002)
 
@@ -120,14 +118,11 @@ def main() -> None:
     study = optuna.create_study(direction="maximize", sampler=optuna.samplers.TPESampler(seed=0))
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study.optimize(objective, n_trials=args.trials)
-    commit = subprocess.run(
-        ["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT
-    ).stdout.strip()
     best = study.best_trial
     (OUT / f"BEST-{args.task}.md").write_text(
         f"# Memory controller: tuning search on {args.task}\n\n"
         f"- command: `python benchmarks/tune_controller.py {' '.join(sys.argv[1:])}`\n"
-        f"- commit: `{commit}`\n- finished: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}\n"
+        f"- commit: `{commit(short=False)}`\n- finished: {utc_now()}\n"
         f"- tuning seeds: {', '.join(map(str, TUNING_SEEDS))} (reported runs use 0-49)\n"
         f"- trials: {len(study.trials)}; every run in `{out_csv.name}`\n"
         f"- best trial {best.number}, score {best.value:.3f}: `{best.params}`\n"
@@ -145,15 +140,11 @@ def summarize(task: str, out_csv: Path, command: str) -> None:
     best = int(means.idxmax())
     row = trials[trials["trial"] == best].iloc[0]
     params = {k: row[k] for k in trials.columns if k not in _RUN_COLUMNS}
-    commit = subprocess.run(
-        ["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT
-    ).stdout.strip()
     (OUT / f"BEST-{task}.md").write_text(
         f"# Memory controller: tuning search on {task}\n\n"
         f"- command: `{command}` (stopped early, for time: {len(means)} complete trials; "
         f"summarised by `python benchmarks/tune_controller.py --task {task} --summarize ...`)\n"
-        f"- summarised at commit: `{commit}`; "
-        f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}\n"
+        f"- summarised at commit: `{commit(short=False)}`; {utc_now()}\n"
         f"- tuning seeds: {', '.join(map(str, TUNING_SEEDS))} (reported runs use 0-49)\n"
         f"- every run in `{out_csv.name}`; mean score per trial: "
         + ", ".join(f"{t}: {v:.3f}" for t, v in means.items())
