@@ -60,7 +60,7 @@ import numpy as np
 from agents import chunk_memory as cm
 from agents import nca_map
 from agents import online_forest as of
-from agents.kernel_tools import argmax, egreedy, new_stream, normal, uniform
+from agents.kernel_tools import argmax, egreedy, new_stream, normal
 from agents.representation import (
     RepresentationConfig,
     begin_window,
