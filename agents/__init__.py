@@ -11,6 +11,7 @@ from agents import (  # noqa: F401
     cma_es,
     cosyne,
     memory_controller,
+    neat_agent,
     q_mlp,
     random_agent,
     rwg,

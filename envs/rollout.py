@@ -17,6 +17,19 @@ Network (one hidden layer, optional recurrence and direct input→output connect
 
 where o_t is the task's scaled observation. Weight vector order: W_ih (row-major, H×I), W_hh
 (H×H), b_h (H), W_ho (H), W_io (I), b_o (1), each block present only if its switch is on.
+
+A second kind, :class:`DenseShape`, holds networks of any topology (NEAT's, ``agents.neat_agent``)
+as a dense matrix with zeros: N non-input nodes, node 0 the output, nodes 1..N−1 hidden, each
+a sigmoid of slope 4.9 (Stanley & Miikkulainen 2002) gated by g_j ∈ {0, 1}::
+
+    v_j = g_j · σ(b_j + Σ_i W_j,i o_t,i + Σ_k W_j,I+k v_k),   σ(z) = 1 / (1 + e^(−4.9 z))
+    F_t = force_max · (2 v_0 − 1)
+
+``recurrent=True``: every v_k on the right is the previous step's (v = 0 at the episode start),
+all nodes updated together — neat-python's ``RecurrentNetwork``. ``recurrent=False``: the hidden
+nodes are computed in their stored order, then the output, each from the values already computed
+this step — neat-python's ``FeedForwardNetwork`` when the hidden nodes are stored in a topological
+order. Weight vector order: W (row-major, N × (I + N)), b (N), g (N).
 """
 
 from __future__ import annotations
@@ -32,16 +45,26 @@ from envs.physics import P_FORCE_MAX, _advance_into, _clamp_force
 from envs.tasks import Task
 
 __all__ = [
+    "DenseShape",
     "NetworkShape",
     "NetworkPolicy",
     "RolloutResult",
+    "Shape",
     "Trajectory",
     "rollout_networks",
     "trajectory",
 ]
 
-# Layout vector read by the kernels.
-_L_IN, _L_HID, _L_REC, _L_DIRECT, _L_BIAS = range(5)
+# Layout vector read by the kernels. _L_HID is also the size of the per-lane state the kernels
+# keep (hidden units, or a dense network's nodes); _L_KIND picks the forward pass.
+_L_IN, _L_HID, _L_REC, _L_DIRECT, _L_BIAS, _L_KIND = range(6)
+_KIND_LAYERED, _KIND_DENSE = 0, 1
+
+#: The slope of the dense networks' sigmoid, σ(z) = 1/(1 + exp(−4.9 z)) (Stanley & Miikkulainen
+#: 2002, section 4: "a modified sigmoidal transfer function"), and the clamp of its argument
+#: (neat-python's own sigmoid clamps 5z to ±60 the same way).
+DENSE_SLOPE = 4.9
+DENSE_CLAMP = 60.0
 
 
 @dataclass(frozen=True)
@@ -77,14 +100,112 @@ class NetworkShape:
 
     def layout(self) -> np.ndarray:
         return np.array(
-            [self.n_inputs, self.n_hidden, int(self.recurrent), int(self.direct), int(self.bias)],
+            [
+                self.n_inputs,
+                self.n_hidden,
+                int(self.recurrent),
+                int(self.direct),
+                int(self.bias),
+                _KIND_LAYERED,
+            ],
             dtype=np.int64,
         )
+
+
+@dataclass(frozen=True)
+class DenseShape:
+    """A network of any topology as a dense matrix (see the module docstring for the equations).
+
+    Node 0 is the output, nodes 1..``n_nodes``−1 hidden; absent connections are zero weights.
+    A batch of networks shares one shape, so smaller networks are padded with nodes whose
+    weights are all zero (they never reach the output).
+    """
+
+    n_inputs: int
+    """I: the task's observation size."""
+    n_nodes: int = 1
+    """N: non-input nodes, the output first (at least 1)."""
+    recurrent: bool = True
+    """True: all nodes from the previous step's values (neat-python's RecurrentNetwork); False:
+    hidden nodes in stored (topological) order, then the output (its FeedForwardNetwork)."""
+
+    def __post_init__(self) -> None:
+        if self.n_inputs < 1 or self.n_nodes < 1:
+            raise ValueError(f"need n_inputs >= 1 and n_nodes >= 1, got {self}")
+
+    @classmethod
+    def for_task(cls, task: Task, **kwargs: int | bool) -> DenseShape:
+        return cls(n_inputs=len(task.observed_indices), **kwargs)  # type: ignore[arg-type]
+
+    @property
+    def n_weights(self) -> int:
+        n = self.n_nodes
+        return n * (self.n_inputs + n) + 2 * n
+
+    def layout(self) -> np.ndarray:
+        return np.array(
+            [self.n_inputs, self.n_nodes, int(self.recurrent), 0, 1, _KIND_DENSE], dtype=np.int64
+        )
+
+    def pack(self, matrix: np.ndarray, bias: np.ndarray, gate: np.ndarray) -> np.ndarray:
+        """The weight vector of W (N, I + N), b (N) and g (N)."""
+        n, i = self.n_nodes, self.n_inputs
+        w = np.asarray(matrix, dtype=np.float64)
+        if w.shape != (n, i + n) or np.shape(bias) != (n,) or np.shape(gate) != (n,):
+            raise ValueError(
+                f"{self} needs W of shape {(n, i + n)}, b and g of shape {(n,)}; got "
+                f"{w.shape}, {np.shape(bias)}, {np.shape(gate)}"
+            )
+        return np.concatenate([w.ravel(), np.asarray(bias, float), np.asarray(gate, float)])
+
+
+#: Either kind of array policy.
+Shape = NetworkShape | DenseShape
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _dense_sigmoid(z):  # pragma: no cover - compiled
+    z = max(-DENSE_CLAMP, min(DENSE_CLAMP, DENSE_SLOPE * z))
+    return 1.0 / (1.0 + math.exp(-z))
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _dense_force(w, b, layout, obs, lane, h, h_new, force_max):  # pragma: no cover - compiled
+    """Forward pass of dense network ``w[b]`` on ``obs[lane]``; ``h[lane]`` holds node values."""
+    n_in = layout[_L_IN]
+    n = layout[_L_HID]
+    stride = n_in + n
+    at_bias = n * stride
+    at_gate = at_bias + n
+    if layout[_L_REC] != 0:  # synchronous: every node from the previous step's values
+        for j in range(n):
+            row = j * stride
+            acc = 0.0
+            for i in range(n_in):
+                acc += w[b, row + i] * obs[lane, i]
+            for k in range(n):
+                acc += w[b, row + n_in + k] * h[lane, k]
+            h_new[j] = w[b, at_gate + j] * _dense_sigmoid(w[b, at_bias + j] + acc)
+        for j in range(n):
+            h[lane, j] = h_new[j]
+    else:  # in order: hidden nodes 1..n-1, then the output 0, each from values already computed
+        for jj in range(n):
+            j = jj + 1 if jj < n - 1 else 0
+            row = j * stride
+            acc = 0.0
+            for i in range(n_in):
+                acc += w[b, row + i] * obs[lane, i]
+            for k in range(n):
+                acc += w[b, row + n_in + k] * h[lane, k]
+            h[lane, j] = w[b, at_gate + j] * _dense_sigmoid(w[b, at_bias + j] + acc)
+    return force_max * (2.0 * h[lane, 0] - 1.0)
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _net_force(w, b, layout, obs, lane, h, h_new, force_max):  # pragma: no cover - compiled
     """Forward pass of network ``w[b]`` on ``obs[lane]``; updates ``h[lane]`` in place."""
+    if layout[_L_KIND] == _KIND_DENSE:
+        return _dense_force(w, b, layout, obs, lane, h, h_new, force_max)
     n_in = layout[_L_IN]
     n_hid = layout[_L_HID]
     bias = layout[_L_BIAS] != 0
@@ -284,7 +405,7 @@ class Trajectory:
     failed: bool
 
 
-def _weights_2d(shape: NetworkShape, weights: np.ndarray) -> np.ndarray:
+def _weights_2d(shape: Shape, weights: np.ndarray) -> np.ndarray:
     w = np.ascontiguousarray(weights, dtype=np.float64)
     if w.ndim == 1:
         w = w[None, :]
@@ -328,7 +449,7 @@ LANES = 8
 
 def _run(
     task: Task,
-    shape: NetworkShape,
+    shape: Shape,
     w: np.ndarray,
     s: np.ndarray,
     max_steps: int,
@@ -368,7 +489,7 @@ def _run(
     return steps, tails, status
 
 
-def _check_inputs(task: Task, shape: NetworkShape) -> None:
+def _check_inputs(task: Task, shape: Shape) -> None:
     if shape.n_inputs != len(task.observed_indices):
         raise ValueError(
             f"{shape} takes {shape.n_inputs} inputs but task {task.code} observes "
@@ -378,7 +499,7 @@ def _check_inputs(task: Task, shape: NetworkShape) -> None:
 
 def rollout_networks(
     task: Task,
-    shape: NetworkShape,
+    shape: Shape,
     weights: np.ndarray,
     starts: np.ndarray | None = None,
     max_steps: int = 100_000,
@@ -404,7 +525,7 @@ def rollout_networks(
 
 def trajectory(
     task: Task,
-    shape: NetworkShape,
+    shape: Shape,
     weights: np.ndarray,
     start: np.ndarray | None = None,
     max_steps: int = 1_000,
@@ -432,13 +553,13 @@ class NetworkPolicy:
     action array. Pass it to ``envs.evaluation`` functions to get their compiled fast path.
     """
 
-    def __init__(self, shape: NetworkShape, weights: np.ndarray, force_max: float = 10.0) -> None:
+    def __init__(self, shape: Shape, weights: np.ndarray, force_max: float = 10.0) -> None:
         self.shape = shape
         self.weights = _weights_2d(shape, weights)[0]
         self.force_max = float(force_max)
         self._w = self.weights[None, :]
         self._layout = shape.layout()
-        n = max(shape.n_hidden, 1)
+        n = max(int(self._layout[_L_HID]), 1)
         self._h = np.zeros((1, n))
         self._h_new = np.empty(n)
 

@@ -43,7 +43,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from envs.rollout import NetworkShape
+from envs.rollout import Shape
 
 __all__ = ["Agent", "Evaluate", "Greedy", "PopulationMethod", "SelfDrivenMethod", "StopRun"]
 
@@ -67,9 +67,7 @@ class Evaluate(Protocol):
     fittest network then given the success test (``study.runner.damping_fitness``).
     """
 
-    def __call__(
-        self, shape: NetworkShape, weights: np.ndarray, fitness: str = "steps"
-    ) -> np.ndarray: ...
+    def __call__(self, shape: Shape, weights: np.ndarray, fitness: str = "steps") -> np.ndarray: ...
 
 
 @runtime_checkable

@@ -28,7 +28,7 @@ import envs
 from envs import evaluation
 from envs._kernels import FAILED
 from envs.cartpole import NPoleCartEnv
-from envs.rollout import NetworkPolicy, NetworkShape, rollout_networks
+from envs.rollout import NetworkPolicy, NetworkShape, Shape, rollout_networks
 from envs.tasks import Task
 from study import provenance, registry
 from study.config import as_dict
@@ -421,7 +421,7 @@ def _run_population(spec, task, method, clock, curve, result) -> int | None:
     proto = spec.protocol
     state: dict[str, int | None] = {"solved_at": None}
 
-    def passes(shape: NetworkShape, w: np.ndarray, at_episode: int) -> bool:
+    def passes(shape: Shape, w: np.ndarray, at_episode: int) -> bool:
         if not proto.generalization:
             return True
         g = evaluation.generalization_test(task, NetworkPolicy(shape, w))
@@ -429,7 +429,7 @@ def _run_population(spec, task, method, clock, curve, result) -> int | None:
         result["generalization"] = _generalization_entry(g, at_episode)
         return g.passed or not proto.require_generalization
 
-    def evaluate(shape: NetworkShape, weights: np.ndarray, fitness: str = "steps") -> np.ndarray:
+    def evaluate(shape: Shape, weights: np.ndarray, fitness: str = "steps") -> np.ndarray:
         if fitness not in ("steps", "damping"):
             raise ValueError(f"fitness must be 'steps' or 'damping', got {fitness!r}")
         try:
@@ -466,7 +466,7 @@ def _run_population(spec, task, method, clock, curve, result) -> int | None:
             raise StopRun("budget_episodes")
         return survived
 
-    def _damping(shape: NetworkShape, w: np.ndarray, truncated: bool) -> np.ndarray:
+    def _damping(shape: Shape, w: np.ndarray, truncated: bool) -> np.ndarray:
         r = rollout_networks(task, shape, w, max_steps=DAMPING_TRIAL_STEPS, tail=DAMPING_TAIL)
         t, f = r.steps[:, 0], damping_fitness(r.steps[:, 0], r.tail_sum[:, 0])
         for i in range(len(t)):

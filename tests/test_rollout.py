@@ -11,7 +11,7 @@ import pytest
 import envs
 from envs import evaluation
 from envs.reference import lqr_policy
-from envs.rollout import NetworkPolicy, NetworkShape, rollout_networks, trajectory
+from envs.rollout import DenseShape, NetworkPolicy, NetworkShape, rollout_networks, trajectory
 
 SHAPES = {
     "linear": {"n_hidden": 0},
@@ -106,6 +106,87 @@ def test_network_forward_matches_an_independent_formula(kind):
     pol.reset()
     ours = np.array([pol(o)[0] for o in obs_seq])
     np.testing.assert_allclose(ours, numpy_forward(shape, w, obs_seq), rtol=1e-12, atol=1e-12)
+
+
+def dense_numpy_forward(shape, w, obs_seq, force_max=10.0):
+    """The dense network (module docstring) written out with numpy: W, b, gate g."""
+    i_n, n = shape.n_inputs, shape.n_nodes
+    big = w[: n * (i_n + n)].reshape(n, i_n + n)
+    b, g = w[n * (i_n + n) : n * (i_n + n) + n], w[n * (i_n + n) + n :]
+
+    def sig(z):
+        return 1.0 / (1.0 + np.exp(-np.clip(4.9 * z, -60, 60)))
+
+    v = np.zeros(n)
+    forces = []
+    for o in obs_seq:
+        if shape.recurrent:  # every node from the previous values
+            v = g * sig(b + big @ np.concatenate([o, v]))
+        else:  # hidden 1..n-1 in order, then the output
+            for j in [*range(1, n), 0]:
+                v[j] = g[j] * sig(b[j] + big[j] @ np.concatenate([o, v]))
+        forces.append(force_max * (2 * v[0] - 1))
+    return np.array(forces)
+
+
+def _dense_weights(shape, rng, batch=None):
+    """Random dense networks; feed-forward ones get a lower-triangular hidden block (a
+    topological order), as a NEAT translation gives them."""
+    size = (batch, shape.n_weights) if batch else shape.n_weights
+    w = rng.normal(scale=0.7, size=size)
+    if not shape.recurrent:
+        n, i_n = shape.n_nodes, shape.n_inputs
+        mat = w[..., : n * (i_n + n)].reshape(*w.shape[:-1], n, i_n + n)
+        for j in range(n):  # hidden j reads hidden 1..j-1; the output reads every hidden node
+            for k in range(n):
+                if j != 0 and (k == 0 or k >= j):
+                    mat[..., j, i_n + k] = 0.0
+                if j == 0 and k == 0:
+                    mat[..., j, i_n + k] = 0.0
+        w[..., : n * (i_n + n)] = mat.reshape(*w.shape[:-1], -1)
+    w[..., -shape.n_nodes :] = 1.0
+    return w
+
+
+@pytest.mark.parametrize("recurrent", [False, True], ids=["dense-ff", "dense-recurrent"])
+def test_dense_forward_matches_an_independent_formula(recurrent):
+    shape = DenseShape(n_inputs=3, n_nodes=5, recurrent=recurrent)
+    rng = np.random.default_rng(2)
+    w = _dense_weights(shape, rng)
+    w[-2] = 0.0  # one node switched off
+    obs_seq = rng.uniform(-1, 1, size=(30, 3))
+    pol = NetworkPolicy(shape, w)
+    pol.reset()
+    ours = np.array([pol(o)[0] for o in obs_seq])
+    np.testing.assert_allclose(ours, dense_numpy_forward(shape, w, obs_seq), atol=1e-12)
+
+
+@pytest.mark.parametrize("code", list(envs.TASKS))
+@pytest.mark.parametrize("recurrent", [False, True], ids=["dense-ff", "dense-recurrent"])
+def test_dense_batched_path_equals_env_path_step_for_step(code, recurrent):
+    task = envs.task(code)
+    shape = DenseShape.for_task(task, n_nodes=4, recurrent=recurrent)
+    rng = np.random.default_rng(zlib.crc32(f"{code}/dense/{recurrent}".encode()))
+    for _ in range(3):
+        w = _dense_weights(shape, rng)
+        start = task.initial_state()
+        states, survived, failed = env_path(task, NetworkPolicy(shape, w), start, 300)
+        tr = trajectory(task, shape, w, start, max_steps=300)
+        assert (tr.steps, tr.failed) == (survived, failed)
+        np.testing.assert_array_equal(tr.states, states)
+        assert rollout_networks(task, shape, w, start, max_steps=300).steps[0, 0] == survived
+
+
+def test_dense_results_do_not_depend_on_the_number_of_lanes():
+    task = envs.task("2b")
+    shape = DenseShape.for_task(task, n_nodes=4, recurrent=True)
+    w = _dense_weights(shape, np.random.default_rng(0), batch=11)
+    starts = evaluation.generalization_starts(task)[::60]
+    ref = rollout_networks(task, shape, w, starts, max_steps=500, lanes=1)
+    for lanes in (2, 3, 8):
+        r = rollout_networks(task, shape, w, starts, max_steps=500, lanes=lanes)
+        np.testing.assert_array_equal(r.steps, ref.steps)
+        np.testing.assert_array_equal(r.tail_sum, ref.tail_sum)
 
 
 def lqr_weights(task):
