@@ -103,7 +103,7 @@ def main() -> None:
     tag = args.task if args.reading == "gradient" else f"{args.task}-{args.reading}"
     out_csv = OUT / f"trials-{tag}.csv"
     if args.summarize:
-        summarize(tag, out_csv, args.summarize)
+        summarize(args.task, args.reading, out_csv, args.summarize)
         return
     rows: list[dict] = []
 
@@ -152,7 +152,7 @@ def main() -> None:
     print("best", best.number, best.value, best.params)
 
 
-def summarize(task: str, out_csv: Path, command: str) -> None:
+def summarize(task: str, reading: str, out_csv: Path, command: str) -> None:
     """BEST-<task>.md from the trials table: the trial of highest mean score over its seeds
     (only trials that ran every tuning seed count)."""
     trials = pd.read_csv(out_csv)
@@ -161,18 +161,21 @@ def summarize(task: str, out_csv: Path, command: str) -> None:
     means = full["score"].mean()
     best = int(means.idxmax())
     row = trials[trials["trial"] == best].iloc[0]
-    params = {k: row[k] for k in trials.columns if k not in _RUN_COLUMNS}
-    (OUT / f"BEST-{task}.md").write_text(
-        f"# Memory controller: tuning search on {task}\n\n"
+    params = {k: row[k].item() if hasattr(row[k], "item") else row[k]
+              for k in trials.columns if k not in _RUN_COLUMNS}  # fmt: skip
+    tag = task if reading == "gradient" else f"{task}-{reading}"
+    again = f"--task {task}" + ("" if reading == "gradient" else f" --reading {reading}")
+    (OUT / f"BEST-{tag}.md").write_text(
+        f"# Memory controller: tuning search on {task} ({reading} reading)\n\n"
         f"- command: `{command}` (stopped early, for time: {len(means)} complete trials; "
-        f"summarised by `python benchmarks/tune_controller.py --task {task} --summarize ...`)\n"
+        f"summarised by `python benchmarks/tune_controller.py {again} --summarize ...`)\n"
         f"- summarised at commit: `{commit(short=False)}`; {utc_now()}\n"
         f"- tuning seeds: {', '.join(map(str, TUNING_SEEDS))} (reported runs use 0-49)\n"
         f"- every run in `{out_csv.name}`; mean score per trial: "
         + ", ".join(f"{t}: {v:.3f}" for t, v in means.items())
         + f"\n- best trial {best}, score {means[best]:.3f}: `{params}`\n"
     )
-    print((OUT / f"BEST-{task}.md").read_text())
+    print((OUT / f"BEST-{tag}.md").read_text())
 
 
 _RUN_COLUMNS = {"trial", "seed", "outcome", "evaluations", "env_steps", "best_test", "cpu_s",
