@@ -63,7 +63,17 @@ switch ``test_policy = "stochastic"`` samples instead, from a second stream, so 
 the learning run's random numbers either way.
 
 The per-step door (``begin_episode``/``step``/``end_episode``) and the whole-episode door
-(:data:`KERNEL`, driven by ``study.fastloop``) call the same compiled functions.
+(:data:`KERNEL`, driven by ``study.fastloop``, through this module's own loop ``_run``) call the
+same compiled functions.
+
+**Speed** (``benchmarks/results/bench_vaps.md``): the kernel's entry points ``_begin``, ``_step``
+and ``_end`` are compiled without numba's reference counting (``_nrt=False``), and every helper
+they call is inlined into them (``inline="always"``), so it is compiled that way too. They
+allocate nothing and keep no array beyond the call (their caller holds every reference), so the
+counting does nothing useful here, yet it was most of a step's compiled cost: each inlined
+helper taking the state counted each of its 18 arrays in and out (about 300 counting calls in
+the compiled ``_step``). Code that allocates (``np.empty``, say) no longer compiles there, so
+it cannot slip in unnoticed. The arithmetic, and so every result, is unchanged.
 """
 
 from __future__ import annotations
@@ -77,7 +87,7 @@ import numpy as np
 
 from agents.kernel_tools import argmax, new_stream, uniform
 from envs.tasks import Task
-from study.fastloop import EpisodeKernel
+from study.fastloop import EpisodeKernel, steps
 from study.registry import register
 
 __all__ = [
@@ -395,7 +405,7 @@ class VAPSState(NamedTuple):
  _H_PEP) = range(12)  # fmt: skip
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def obs_cell(obs, to_phys, edges, e_off, radix):  # pragma: no cover - compiled
     """The cell of an observation (ObservationBins.cell)."""
     k = 0
@@ -409,7 +419,7 @@ def obs_cell(obs, to_phys, edges, e_off, radix):  # pragma: no cover - compiled
     return k
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _softmax(w, base, n, tau, out):  # pragma: no cover - compiled
     """out[k] = softmax(w[base:base+n] / τ)_k, shifted by the max (no overflow)."""
     m = w[base]
@@ -424,7 +434,7 @@ def _softmax(w, base, n, tau, out):  # pragma: no cover - compiled
         out[k] /= z
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _draw(p, n, st):  # pragma: no cover - compiled
     """An index drawn from distribution p[:n] (inverse CDF of one uniform)."""
     u = uniform(st)
@@ -444,7 +454,7 @@ def _touch(st, idx):  # pragma: no cover - compiled
         st.ist[_I_TOUCHED] += 1
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _trace_row(st, base, n, p, k, acc, tau):  # pragma: no cover - compiled
     """Add ∂ ln softmax(w[base:base+n]/τ)_k / ∂w = (1{j=k} − p_j)/τ to T, and acc times it
     to U."""
@@ -456,7 +466,7 @@ def _trace_row(st, base, n, p, k, acc, tau):  # pragma: no cover - compiled
         st.u_acc[idx] += acc * g
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _choose(st, obs, learn, first):  # pragma: no cover - compiled
     """Choose u_t = (n_t, a_t) from (n_{t−1}, o_t); trace its log-likelihood when learning.
     Writes the new choice's Q indices to q_idx[2:4] and returns Q(x_t, u_t)."""
@@ -503,7 +513,7 @@ def _add_grad(st, idx, v):  # pragma: no cover - compiled
     st.g_acc[idx] += v
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _value_error(st, r, q_new, has_next):  # pragma: no cover - compiled
     """Accumulate the value error of the last transition: its gradient into g_acc and
     (1 − β)·e_SARSA into A (if value_trace)."""
@@ -533,7 +543,7 @@ def _policy_error(st, r):  # pragma: no cover - compiled
     hp[_H_PEP] += e
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _apply(st):  # pragma: no cover - compiled
     """The episode's update w ← w − α (g + (A − β b̄)·T − U) on the entries it touched; clear,
     and move the trial baseline b̄ toward this trial's policy error."""
@@ -561,7 +571,7 @@ def _shift(st, q_new):  # pragma: no cover - compiled
     st.hp[_H_GT] *= st.hp[_H_GAMMA]
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", _nrt=False)
 def _begin(st, obs, learn):  # pragma: no cover - compiled
     """Start an episode: t = 0, choose (n_0, a_0) from η₀[o_0] and ψ."""
     st.ist[_I_T] = 0
@@ -573,7 +583,7 @@ def _begin(st, obs, learn):  # pragma: no cover - compiled
     return st.forces[st.ist[_I_ACT]]
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", _nrt=False)
 def _step(st, obs, learn):  # pragma: no cover - compiled
     """A surviving transition (reinforcement 0), then the next choice; returns its force."""
     if learn:
@@ -585,7 +595,7 @@ def _step(st, obs, learn):  # pragma: no cover - compiled
     return st.forces[st.ist[_I_ACT]]
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", _nrt=False)
 def _end(st, obs, learn, terminated):  # pragma: no cover - compiled
     """The episode's last transition (failure, or the trial cap), then its update."""
     if not learn:
@@ -600,8 +610,19 @@ def _end(st, obs, learn, terminated):  # pragma: no cover - compiled
     _apply(st)
 
 
-#: The kernel every door calls: (begin, step, end) over a VAPSState.
-KERNEL = EpisodeKernel(_begin, _step, _end)
+@numba.njit(cache=True, error_model="numpy")
+def _run(
+    st, learn, act, n, states, p, limits, obs_index, obs_scale, obs_bound, obs, force, k, stage
+):  # pragma: no cover - compiled
+    """The whole-episode door's loop (``study.fastloop.steps``) with this kernel as constants."""
+    return steps(
+        _step, _end, st, learn, act, n, states, p, limits, obs_index, obs_scale, obs_bound, obs,
+        force, k, stage,
+    )  # fmt: skip
+
+
+#: The kernel every door calls: (begin, step, end) over a VAPSState, and its own loop.
+KERNEL = EpisodeKernel(_begin, _step, _end, _run)
 
 
 # ----------------------------------------------------------------------------------------------
