@@ -34,6 +34,13 @@ module may therefore compile its own loop, with its ``step`` and ``end`` as cons
 
 :func:`run_steps` calls ``run`` when the kernel it is given has one (looked up by its ``step``
 and ``end``), else the generic compiled loop; both run :func:`steps`, the one loop.
+
+Why each module writes these three lines itself instead of calling a factory here
+(``make_run(step, end)`` returning the same closure): numba's on-disk cache cannot hold a
+closure over compiled functions — it is recompiled in every new process (numba issues #2065 and
+#6264, open), and replaying one could once even return the wrong specialisation (#6093). A
+module-level ``_run`` is cached like every other kernel (``tests/test_numba_cache.py``), which
+is what keeps a sweep worker's start-up at milliseconds instead of seconds of compiling.
 """
 
 from __future__ import annotations
