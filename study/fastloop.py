@@ -40,7 +40,7 @@ Why each module writes these three lines itself instead of calling a factory her
 closure over compiled functions — it is recompiled in every new process (numba issues #2065 and
 #6264, open), and replaying one could once even return the wrong specialisation (#6093). A
 module-level ``_run`` is cached like every other kernel (``tests/test_numba_cache.py``), which
-is what keeps a sweep worker's start-up at milliseconds instead of seconds of compiling.
+is what lets a new process load the loop from the cache instead of compiling it again.
 """
 
 from __future__ import annotations
