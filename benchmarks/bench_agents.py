@@ -169,7 +169,8 @@ def main() -> None:
     registry.load_builtin()
     agents = [a for a in GOALS if a in registry.AGENTS]
     repeats = 1 if args.quick else 3
-    rows = measure(agents, repeats, 20_000 if args.quick else STEPS)
+    steps = 20_000 if args.quick else STEPS
+    rows = measure(agents, repeats, steps)
     caba = None
     if "sarsa-caba" in agents:
         caba = caba_with_cases(repeats, CABA_STEPS)
@@ -179,7 +180,7 @@ def main() -> None:
         "# Value-function methods: CPU per environment step, as ratios to CartPole-v1",
         "",
         stamp(__file__),
-        f"Task 1b, seed 0, {STEPS:,} environment steps per timed run (learning and tests), "
+        f"Task 1b, seed 0, {steps:,} environment steps per timed run (learning and tests), "
         f"median of {repeats} runs, each between two 20,000-step blocks of gymnasium's "
         "CartPole-v1 `step()`.",
         "",
