@@ -174,31 +174,29 @@ def _dense_force(w, b, layout, obs, lane, h, h_new, force_max):  # pragma: no co
     """Forward pass of dense network ``w[b]`` on ``obs[lane]``; ``h[lane]`` holds node values."""
     n_in = layout[_L_IN]
     n = layout[_L_HID]
-    stride = n_in + n
-    at_bias = n * stride
-    at_gate = at_bias + n
     if layout[_L_REC] != 0:  # synchronous: every node from the previous step's values
         for j in range(n):
-            row = j * stride
-            acc = 0.0
-            for i in range(n_in):
-                acc += w[b, row + i] * obs[lane, i]
-            for k in range(n):
-                acc += w[b, row + n_in + k] * h[lane, k]
-            h_new[j] = w[b, at_gate + j] * _dense_sigmoid(w[b, at_bias + j] + acc)
+            h_new[j] = _dense_node(w, b, j, n_in, n, obs, lane, h)
         for j in range(n):
             h[lane, j] = h_new[j]
     else:  # in order: hidden nodes 1..n-1, then the output 0, each from values already computed
         for jj in range(n):
             j = jj + 1 if jj < n - 1 else 0
-            row = j * stride
-            acc = 0.0
-            for i in range(n_in):
-                acc += w[b, row + i] * obs[lane, i]
-            for k in range(n):
-                acc += w[b, row + n_in + k] * h[lane, k]
-            h[lane, j] = w[b, at_gate + j] * _dense_sigmoid(w[b, at_bias + j] + acc)
+            h[lane, j] = _dense_node(w, b, j, n_in, n, obs, lane, h)
     return force_max * (2.0 * h[lane, 0] - 1.0)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _dense_node(w, b, j, n_in, n, obs, lane, h):  # pragma: no cover - compiled
+    """Node j's new value: gate · σ(bias + inputs · row + current node values · row)."""
+    stride = n_in + n
+    row = j * stride
+    acc = 0.0
+    for i in range(n_in):
+        acc += w[b, row + i] * obs[lane, i]
+    for k in range(n):
+        acc += w[b, row + n_in + k] * h[lane, k]
+    return w[b, n * stride + n + j] * _dense_sigmoid(w[b, n * stride + j] + acc)
 
 
 @numba.njit(cache=True, error_model="numpy")
