@@ -15,11 +15,16 @@ refusal) rather than exhaust memory.
 
 Spatial index: a uniform grid over the **state** dimensions with cells of side ``cell_side``,
 kept in an open-addressing hash table of occupied cells (extended incrementally as cases are
-added; each cell holds a linked list of its cases). :meth:`CaseMemory.query` returns every case
-with ‖s_i − s‖ ≤ r for any r ≤ cell_side by visiting the 3^n cells around s (skipping those whose
-nearest point is farther than r) and checking exact distances: the answer is exact, not
-approximate. The action is not gridded: an agent with a discrete action set queries the state
-once per step and scores every candidate action against the same candidates.
+added). Each cell keeps its cases in a contiguous block of a shared pool, a copy of their states
+beside their indices, so that a query reads one run of memory per cell rather than chasing
+cases scattered over the whole memory; a full block moves to the pool's end at twice its
+capacity, and a full pool is rebuilt, compacted, at twice the live size. :meth:`CaseMemory.query`
+returns every case with ‖s_i − s‖ ≤ r for any r ≤ cell_side by visiting the 3^n cells around s
+(skipping those whose nearest point is farther than r) and checking exact distances: the answer
+is exact, not approximate. Its order is deterministic (cells in a fixed offset order, each
+cell's cases newest first; the sums an agent forms over the answer depend on it to the last
+bit). The action is not gridded: an agent with a discrete action set queries the state once per
+step and scores every candidate action against the same candidates.
 
 Eligibility bookkeeping: only cases with non-zero eligibility are visited by the trace updates;
 their indices are kept in an *active list* (a case is in it exactly when e_i ≠ 0).
@@ -52,11 +57,15 @@ _spec = [
     ("tag", numba.int64[:]),
     ("q", numba.float64[:]),
     ("e", numba.float64[:]),
-    ("nxt", numba.int64[:]),
     ("cell_side", numba.float64),
     ("n_cells", numba.int64),
     ("cell_coord", numba.int64[:, :]),
-    ("cell_head", numba.int64[:]),
+    ("cell_start", numba.int64[:]),
+    ("cell_len", numba.int64[:]),
+    ("cell_cap", numba.int64[:]),
+    ("pool_keys", numba.float64[:, :]),
+    ("pool_idx", numba.int64[:]),
+    ("pool_used", numba.int64),
     ("table", numba.int64[:]),
     ("offsets", numba.int64[:, :]),
     ("active", numba.int64[:]),
@@ -93,11 +102,15 @@ class CaseMemory:  # pragma: no cover - compiled
         self.tag = np.zeros(cap, dtype=np.int64)
         self.q = np.zeros(cap)
         self.e = np.zeros(cap)
-        self.nxt = np.full(cap, _EMPTY, dtype=np.int64)
         self.cell_side = cell_side
         self.n_cells = 0
         self.cell_coord = np.zeros((cap, n_dims), dtype=np.int64)
-        self.cell_head = np.full(cap, _EMPTY, dtype=np.int64)
+        self.cell_start = np.zeros(cap, dtype=np.int64)
+        self.cell_len = np.zeros(cap, dtype=np.int64)
+        self.cell_cap = np.zeros(cap, dtype=np.int64)
+        self.pool_keys = np.zeros((4 * cap, n_dims))
+        self.pool_idx = np.zeros(4 * cap, dtype=np.int64)
+        self.pool_used = 0
         self.table = np.zeros(4 * cap, dtype=np.int64)  # cell id + 1; 0 = empty slot
         n_off = 3**n_dims
         self.offsets = np.zeros((n_off, n_dims), dtype=np.int64)
@@ -132,7 +145,6 @@ class CaseMemory:  # pragma: no cover - compiled
         self.q = _grow_f(self.q, new, 0.0)
         self.e = _grow_f(self.e, new, 0.0)
         self.tag = _grow_i(self.tag, new, 0)
-        self.nxt = _grow_i(self.nxt, new, _EMPTY)
 
     def _grow_cells(self):
         cap = self.cell_coord.shape[0]
@@ -140,7 +152,9 @@ class CaseMemory:  # pragma: no cover - compiled
         cc = np.zeros((new, self.n_dims), dtype=np.int64)
         cc[:cap] = self.cell_coord
         self.cell_coord = cc
-        self.cell_head = _grow_i(self.cell_head, new, _EMPTY)
+        self.cell_start = _grow_i(self.cell_start, new, 0)
+        self.cell_len = _grow_i(self.cell_len, new, 0)
+        self.cell_cap = _grow_i(self.cell_cap, new, 0)
         # rebuild the hash table at 4× the cell capacity (load ≤ 1/4)
         self.table = np.zeros(4 * new, dtype=np.int64)
         for c in range(self.n_cells):
@@ -210,10 +224,43 @@ class CaseMemory:  # pragma: no cover - compiled
             while self.table[slot] != 0:
                 slot = (slot + 1) & (self.table.shape[0] - 1)
             self.table[slot] = c + 1
-        self.nxt[i] = self.cell_head[c]
-        self.cell_head[c] = i
+        if self.cell_len[c] == self.cell_cap[c]:
+            self._move_block(c)
+        p = self.cell_start[c] + self.cell_len[c]
+        for j in range(self.n_dims):
+            self.pool_keys[p, j] = s[j]
+        self.pool_idx[p] = i
+        self.cell_len[c] += 1
         self.size += 1
         return i
+
+    def _move_block(self, c):
+        """Give cell c's full block twice its capacity (4 for a new cell) at the pool's end; a
+        pool without room is first rebuilt, compacted, at twice its live size."""
+        cap = max(4, 2 * self.cell_cap[c])
+        if self.pool_used + cap > self.pool_idx.shape[0]:
+            live = cap
+            for b in range(self.n_cells):
+                live += self.cell_cap[b]
+            keys = np.zeros((2 * live, self.n_dims))
+            idx = np.zeros(2 * live, dtype=np.int64)
+            used = 0
+            for b in range(self.n_cells):
+                start, m = self.cell_start[b], self.cell_len[b]
+                keys[used : used + m] = self.pool_keys[start : start + m]
+                idx[used : used + m] = self.pool_idx[start : start + m]
+                self.cell_start[b] = used
+                used += self.cell_cap[b]
+            self.pool_keys = keys
+            self.pool_idx = idx
+            self.pool_used = used
+        start, m = self.cell_start[c], self.cell_len[c]
+        new = self.pool_used
+        self.pool_keys[new : new + m] = self.pool_keys[start : start + m]
+        self.pool_idx[new : new + m] = self.pool_idx[start : start + m]
+        self.cell_start[c] = new
+        self.cell_cap[c] = cap
+        self.pool_used += cap
 
     def query(self, s, r):
         """Every case with ‖s_i − s‖ ≤ r (state dimensions only; r ≤ cell_side): their indices
@@ -243,19 +290,18 @@ class CaseMemory:  # pragma: no cover - compiled
             c = self._cell(coord)
             if c < 0:
                 continue
-            i = self.cell_head[c]
-            while i >= 0:
+            start = self.cell_start[c]
+            for p in range(start + self.cell_len[c] - 1, start - 1, -1):  # newest first
                 d2 = 0.0
                 for j in range(self.n_dims):
-                    d = self.keys[i, j] - s[j]
+                    d = self.pool_keys[p, j] - s[j]
                     d2 += d * d
                 if d2 <= r2:
                     if n == self.found.shape[0]:
                         self._grow_found()
-                    self.found[n] = i
+                    self.found[n] = self.pool_idx[p]
                     self.found_d2[n] = d2
                     n += 1
-                i = self.nxt[i]
         self.n_found = n
         return n
 

@@ -82,8 +82,12 @@ random stream, so interleaving tests does not change the learning run.
 Speed: each step queries the memory's state grid once (cells of side kernel_cutoff·τkˣ, exact
 radius query) and scores all 26 actions against the same candidates, the action kernel of every
 (candidate action, case action) pair being precomputed (a case's action is always one of the 26
-forces, recorded as its tag). The per-step door (the agent's methods) and the whole-episode door
-(:data:`KERNEL`, driven by ``study.fastloop``) call the same compiled functions.
+forces, recorded as its tag). Under the default reading (the average, no k-limit) the scoring is
+one pass over the candidates adding each one's term to all 26 actions' sums (``_average_all``)
+and the update two passes (``_learn_average``): the same sums in the same order as the general
+path, so the same run to the last bit (tests/test_sarsa_caba.py), about three times faster.
+The per-step door (the agent's methods) and the whole-episode door (:data:`KERNEL`, driven by
+``study.fastloop``) call the same compiled functions.
 """
 
 from __future__ import annotations
@@ -168,8 +172,9 @@ class SarsaCabaConfig(RepresentationConfig):
     existed ran 1): it is the reading consistent with the published counts. Gomez et al. report
     1a solved in 50 of 50 runs after 965 episodes on average; under 1, 18 of 20 runs had spent
     1,421-5,079 episodes without solving when a 120-CPU-s cap stopped them (results/sarsa-caba),
-    already more than that mean, while under 2 most runs solve within a few hundred to 1,700
-    episodes (results/sarsa-caba-unit-widths-600s; README, *SARSA-CABA*)."""
+    already more than that mean, while under 2, 16 of 20 runs solved within 600 CPU s, after
+    40-3,340 episodes, 882 on average (results/sarsa-caba-unit-widths-600s; README,
+    *SARSA-CABA*)."""
     epsilon: float = 0.05
     """ε-greedy exploration: the probability of a uniformly random action (App. B: 0.05)."""
     alpha: float = 0.4
@@ -284,11 +289,13 @@ class SarsaCabaState(NamedTuple):
     a_in: np.ndarray
     """The action inputs u = forces / action_scale."""
     a2: np.ndarray
-    """(u_k − u_j)² / τkᵘ² for every pair of actions k, j."""
+    """(u_k − u_j)² / τkᵘ² for every pair of actions k, j (symmetric, exactly)."""
     ka: np.ndarray
     """exp(−a2): the action kernel of every pair of actions."""
     q: np.ndarray
     """Q(s, a_k) for every action at the latest state seen (before that step's update)."""
+    acc: np.ndarray
+    """Scratch (2 × actions): the sums Σ K q and Σ K of every action (``_average_all``)."""
     stream: np.ndarray
     """The agent's random stream (agents.kernel_tools), seeded from its rng."""
     ist: np.ndarray
@@ -496,15 +503,54 @@ def _search(st):  # pragma: no cover - compiled
         for k in range(st.q.shape[0]):
             st.q[k] = _linear_q(st, k, n, _threshold(st, k, n))
         return
-    for k in range(st.q.shape[0]):
-        num, den = _score(st, k, n, _threshold(st, k, n))
-        st.q[k] = num / den if den > 0.0 else q0
+    if st.ist[_I_K] > 0:
+        for k in range(st.q.shape[0]):
+            num, den = _score(st, k, n, _threshold(st, k, n))
+            st.q[k] = num / den if den > 0.0 else q0
+        return
+    _average_all(st, n)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _average_all(st, n):  # pragma: no cover - compiled
+    """st.q[k] = Σ K q / Σ K for every action k at once, every case within the cutoff (the
+    default reading: no k-limit, the kernel average), over the first n candidates of the last
+    query. The same sums as ``_score`` for each k, term by term in the same order (so the same
+    floating-point result), with the loops turned round: one pass over the candidates, each
+    adding its term to all 26 actions' sums (a candidate outside an action's cutoff adds 0).
+    The inner loop runs over actions along a contiguous row of the (symmetric) action tables,
+    without a data-dependent branch, which the compiler vectorises; candidate-outer it was about
+    seven times slower (a mispredicted branch per candidate and action)."""
+    mem = st.mem
+    fd2, fw, found, tag, qv = mem.found_d2, mem.found_w, mem.found, mem.tag, mem.q
+    a2, ka = st.a2, st.ka  # symmetric: row t holds every action's entry for a case of action t
+    num, den = st.acc[0], st.acc[1]
+    na = st.q.shape[0]
+    cut2 = st.hp[_H_CUT] * st.hp[_H_CUT]
+    inv = st.hp[_H_IX2]
+    num[:] = 0.0
+    den[:] = 0.0
+    for c in range(n):
+        d = fd2[c] * inv
+        w0 = fw[c]
+        i = found[c]
+        t = tag[i]
+        qi = qv[i]
+        for k in range(na):
+            w = w0 * ka[t, k] if d + a2[t, k] <= cut2 else 0.0
+            num[k] += w * qi
+            den[k] += w
+    q0 = st.hp[_H_Q0]
+    for k in range(na):
+        st.q[k] = num[k] / den[k] if den[k] > 0.0 else q0
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _learn_at(st, kt):  # pragma: no cover - compiled
     """At the pair (s_t, a_t) (s_t = st.s, the last query's centre): the density rule, the trace
     decay and increment. Returns Q(s_t, a_t) with the values as they now are."""
+    if st.ist[_I_FIT] != _FIT_LINEAR and st.ist[_I_K] <= 0:
+        return _learn_average(st, kt)
     mem = st.mem
     hp = st.hp
     q0 = hp[_H_Q0]
@@ -543,6 +589,58 @@ def _learn_at(st, kt):  # pragma: no cover - compiled
         w = _weight(st, kt, c, thr)
         if w >= 0.0:
             mem.add_trace(mem.found[c], w / den)
+    return num / den
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _learn_average(st, kt):  # pragma: no cover - compiled
+    """``_learn_at`` for the default reading (the kernel average, no k-limit) in two passes over
+    the candidates instead of four: the nearest D² (density rule) and Q's sums in one, the
+    trace increments in the other. The same floating-point operations in the same order as
+    the general path (a new case, at D = 0 with weight 1, adds its term to the sums last, as
+    the general path's second sum over n + 1 candidates does)."""
+    mem = st.mem
+    hp = st.hp
+    fd2, fw, found, tag, qv = mem.found_d2, mem.found_w, mem.found, mem.tag, mem.q
+    a2, ka = st.a2[kt], st.ka[kt]
+    inv = hp[_H_IX2]
+    cut2 = hp[_H_CUT] * hp[_H_CUT]
+    n = mem.n_found
+    dmin = np.inf
+    num = 0.0
+    den = 0.0
+    for c in range(n):
+        i = found[c]
+        t = tag[i]
+        d2 = fd2[c] * inv + a2[t]
+        if d2 < dmin:
+            dmin = d2
+        if d2 <= cut2:
+            w = fw[c] * ka[t]
+            num += w * qv[i]
+            den += w
+    td = hp[_H_TD] / hp[_H_TX]
+    if dmin > td * td:  # farther than τd from every case (ρ = τkˣ·D): a new case
+        q_new = num / den if den > 0.0 else hp[_H_Q0]
+        i = mem.add(st.s, st.a_in[kt], kt, q_new)
+        if i >= 0:
+            mem.append_found(i, 0.0)
+            fw = mem.found_w  # append_found may have grown the scratch arrays
+            fw[mem.n_found - 1] = 1.0
+            found, fd2 = mem.found, mem.found_d2
+            w = 1.0 * ka[kt]  # D² = 0·inv + a2[kt, kt] = 0 ≤ cut²
+            num += w * q_new
+            den += w
+            n = mem.n_found
+    mem.decay_traces(hp[_H_GAMMA] * hp[_H_LAM], hp[_H_TRACE])
+    if den <= 0.0:
+        return hp[_H_Q0]
+    tag = mem.tag  # add may have grown the case arrays
+    for c in range(n):
+        i = found[c]
+        t = tag[i]
+        if fd2[c] * inv + a2[t] <= cut2:
+            mem.add_trace(i, fw[c] * ka[t] / den)
     return num / den
 
 
@@ -653,6 +751,7 @@ class SarsaCabaAgent(KernelDoor):
             a2=a2,
             ka=np.exp(-a2),
             q=np.zeros(len(forces)),
+            acc=np.zeros((2, len(forces))),
             stream=new_stream(rng),
             ist=np.array([0, im.depth, im.code, c.neighbours, _FITS[c.fit]], dtype=np.int64),
             hp=np.array(

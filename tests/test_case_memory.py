@@ -63,6 +63,28 @@ def test_points_on_cell_faces_are_found():
         assert sorted(mem.found[:n].tolist()) == brute_within(grid, s, 0.1)[0].tolist()
 
 
+def test_query_order_is_cells_in_offset_order_each_newest_first_across_block_moves():
+    """The answer's order is part of the memory's contract (an agent's sums depend on it to the
+    last bit): cells in the fixed offset order, each cell's cases newest first, unchanged when a
+    cell's block moves or the pool is compacted (capacity 16: both happen below)."""
+    mem = new_memory(2, 0.1, capacity=16)
+    rng = np.random.default_rng(3)
+    left = rng.uniform([0.0, 0.0], [0.1, 0.1], size=(40, 2))  # one cell, coordinates (0, 0)
+    right = left + [0.1, 0.0]  # the cell (1, 0), after it in offset order from a centre at x < 0.1
+    for k in range(40):
+        mem.add(left[k], 0.0, 0, 0.0)
+        mem.add(right[k], 0.0, 0, 0.0)
+    n = mem.query(np.array([0.09, 0.05]), 0.1)
+    got = mem.found[:n].tolist()
+    pts = np.empty((80, 2))
+    pts[0::2], pts[1::2] = left, right  # in the order added
+    assert sorted(got) == brute_within(pts, np.array([0.09, 0.05]), 0.1)[0].tolist()
+    evens = [i for i in got if i % 2 == 0]  # the left cell's cases (added at even indices)
+    odds = [i for i in got if i % 2 == 1]
+    assert got == evens + odds  # cell (0, 0) before cell (1, 0): offset (0, 0) before (1, 0)
+    assert evens == sorted(evens, reverse=True) and odds == sorted(odds, reverse=True)
+
+
 def test_the_add_if_far_rule_keeps_every_pair_farther_than_tau_d():
     rng = np.random.default_rng(1)
     tau_d = 0.03

@@ -497,6 +497,25 @@ def test_width_unit_is_the_published_widths_scaled_by_hand(code):
 
 
 @pytest.mark.parametrize("code", ["1a", "1b"])
+def test_the_default_fast_path_gives_the_general_paths_run_bit_for_bit(code):
+    """The default reading (kernel average, no k-limit) runs through its own compiled path
+    (``_average_all``, ``_learn_average``: loops turned round and fused, for speed); a k-limit
+    that never binds takes the general path (``_threshold``/``_score``), which must give the
+    very same floating-point run: same actions, same cases, same values and traces."""
+    runs = []
+    for k in (0, 10**9):
+        agent = agent_for(code, seed=6, neighbours=k)
+        env = envs.NPoleCartEnv(code)
+        env.reset(seed=8)
+        runs.append((_learning_run_on(agent, code, episodes=40, env=env), agent.cases()))
+    (a1, c1), (a2, c2) = runs
+    assert c1["q"].size > 300  # enough cases that neighbourhoods overlap
+    np.testing.assert_array_equal(a1, a2)
+    for key in c1:
+        np.testing.assert_array_equal(c1[key], c2[key])
+
+
+@pytest.mark.parametrize("code", ["1a", "1b"])
 def test_the_two_doors_give_identical_records(code):
     spec = runner.build_spec(code, "sarsa-caba", 0, budgets=Budgets(max_episodes=200))
     records = [runner.run(spec, door=door) for door in ("step", "episode")]
