@@ -38,7 +38,8 @@ import math
 
 import numba
 import numpy as np
-from numba.experimental import jitclass
+from numba import types
+from numba.experimental import structref
 
 __all__ = ["CaseMemory", "kernel_estimate", "new_memory"]
 
@@ -74,297 +75,488 @@ _spec = [
     ("found_d2", numba.float64[:]),
     ("found_w", numba.float64[:]),
     ("n_found", numba.int64),
-    ("_base", numba.int64[:]),
-    ("_coord", numba.int64[:]),
-    ("_lo", numba.float64[:]),
-    ("_hi", numba.float64[:]),
+    ("scr_base", numba.int64[:]),
+    ("scr_coord", numba.int64[:]),
+    ("scr_lo", numba.float64[:]),
+    ("scr_hi", numba.float64[:]),
 ]
 
 
-@jitclass(_spec)
-class CaseMemory:  # pragma: no cover - compiled
-    """The cases and their grid index (module docstring). Fields, by name:
+@structref.register
+class CaseMemoryType(types.StructRef):
+    """The numba type of a :class:`CaseMemory` (a structref: a mutable struct passed by
+    reference, whose type, unlike a jitclass's, is the same in every process, so the compiled
+    functions that take one are loaded from numba's on-disk cache instead of compiled again)."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+#: The one concrete memory type (its fields are ``_spec``).
+MEMORY_TYPE = CaseMemoryType(_spec)
+
+
+class CaseMemory(structref.StructRefProxy):
+    """The cases and their grid index (module docstring), as Python sees them. Fields, by name:
 
     ``keys[i]`` s_i, ``act[i]`` u_i, ``tag[i]`` a caller's label (the agent: its action index),
     ``q[i]``, ``e[i]``; ``size`` cases stored; ``active[:n_active]`` the cases with e ≠ 0;
     ``found[:n_found]`` (with ``found_d2``, squared state distances) the last query's answer and
     ``found_w`` a scratch array of the same length the caller may fill.
+
+    Compiled code calls this module's functions on it (``query(mem, s, r)``, ``add(mem, ...)``);
+    Python reads its fields (arrays are views of the memory's own) and calls the same functions
+    through the methods below. Made by :func:`new_memory`.
     """
 
-    def __init__(self, n_dims, cell_side, capacity, max_cases):
-        self.n_dims = n_dims
-        self.size = 0
-        self.max_cases = max_cases
-        self.refused = 0
-        cap = max(capacity, 16)
-        self.keys = np.zeros((cap, n_dims))
-        self.act = np.zeros(cap)
-        self.tag = np.zeros(cap, dtype=np.int64)
-        self.q = np.zeros(cap)
-        self.e = np.zeros(cap)
-        self.cell_side = cell_side
-        self.n_cells = 0
-        self.cell_coord = np.zeros((cap, n_dims), dtype=np.int64)
-        self.cell_start = np.zeros(cap, dtype=np.int64)
-        self.cell_len = np.zeros(cap, dtype=np.int64)
-        self.cell_cap = np.zeros(cap, dtype=np.int64)
-        self.pool_keys = np.zeros((4 * cap, n_dims))
-        self.pool_idx = np.zeros(4 * cap, dtype=np.int64)
-        self.pool_used = 0
-        self.table = np.zeros(4 * cap, dtype=np.int64)  # cell id + 1; 0 = empty slot
-        n_off = 3**n_dims
-        self.offsets = np.zeros((n_off, n_dims), dtype=np.int64)
-        for o in range(n_off):
-            rest = o
-            for j in range(n_dims):
-                self.offsets[o, j] = rest % 3 - 1
-                rest //= 3
-        self.active = np.zeros(64, dtype=np.int64)
-        self.n_active = 0
-        self.found = np.zeros(256, dtype=np.int64)
-        self.found_d2 = np.zeros(256)
-        self.found_w = np.zeros(256)
-        self.n_found = 0
-        self._base = np.zeros(n_dims, dtype=np.int64)
-        self._coord = np.zeros(n_dims, dtype=np.int64)
-        self._lo = np.zeros(n_dims)
-        self._hi = np.zeros(n_dims)
-
-    # ------------------------------------------------------------------------ storage
+    n_dims = property(lambda self: _get_n_dims(self))
+    size = property(lambda self: _get_size(self))
+    max_cases = property(lambda self: _get_max_cases(self))
+    refused = property(lambda self: _get_refused(self))
+    keys = property(lambda self: _get_keys(self))
+    act = property(lambda self: _get_act(self))
+    tag = property(lambda self: _get_tag(self))
+    q = property(lambda self: _get_q(self))
+    e = property(lambda self: _get_e(self))
+    cell_side = property(lambda self: _get_cell_side(self))
+    n_cells = property(lambda self: _get_n_cells(self))
+    active = property(lambda self: _get_active(self))
+    n_active = property(lambda self: _get_n_active(self))
+    found = property(lambda self: _get_found(self))
+    found_d2 = property(lambda self: _get_found_d2(self))
+    found_w = property(lambda self: _get_found_w(self))
+    n_found = property(lambda self: _get_n_found(self))
 
     def capacity(self):
-        return self.keys.shape[0]
-
-    def _grow_cases(self):
-        cap = self.keys.shape[0]
-        new = 2 * cap
-        keys = np.zeros((new, self.n_dims))
-        keys[:cap] = self.keys
-        self.keys = keys
-        self.act = _grow_f(self.act, new, 0.0)
-        self.q = _grow_f(self.q, new, 0.0)
-        self.e = _grow_f(self.e, new, 0.0)
-        self.tag = _grow_i(self.tag, new, 0)
-
-    def _grow_cells(self):
-        cap = self.cell_coord.shape[0]
-        new = 2 * cap
-        cc = np.zeros((new, self.n_dims), dtype=np.int64)
-        cc[:cap] = self.cell_coord
-        self.cell_coord = cc
-        self.cell_start = _grow_i(self.cell_start, new, 0)
-        self.cell_len = _grow_i(self.cell_len, new, 0)
-        self.cell_cap = _grow_i(self.cell_cap, new, 0)
-        # rebuild the hash table at 4× the cell capacity (load ≤ 1/4)
-        self.table = np.zeros(4 * new, dtype=np.int64)
-        for c in range(self.n_cells):
-            slot = self._slot_of(self.cell_coord[c])
-            while self.table[slot] != 0:
-                slot = (slot + 1) & (self.table.shape[0] - 1)
-            self.table[slot] = c + 1
-
-    # ------------------------------------------------------------------------ grid
-
-    def _slot_of(self, coord):
-        h = 0
-        for j in range(coord.shape[0]):
-            h = (h ^ coord[j]) * _H1
-        h ^= h >> 29
-        h *= _H2
-        h ^= h >> 32
-        return h & (self.table.shape[0] - 1)
-
-    def _cell(self, coord):
-        """The cell id of grid coordinates ``coord``, or −1 if no case lies in that cell."""
-        mask = self.table.shape[0] - 1
-        slot = self._slot_of(coord)
-        while True:
-            c = self.table[slot] - 1
-            if c < 0:
-                return _EMPTY
-            same = True
-            for j in range(self.n_dims):
-                if self.cell_coord[c, j] != coord[j]:
-                    same = False
-                    break
-            if same:
-                return c
-            slot = (slot + 1) & mask
-
-    def _coords(self, s, out):
-        for j in range(self.n_dims):
-            out[j] = int(math.floor(s[j] / self.cell_side))
+        return capacity(self)
 
     def add(self, s, u, tag, q0):
-        """Store the case (s, u) with value ``q0``, eligibility 0. Returns its index, or −1 (and
-        counts a refusal) once ``max_cases`` are stored."""
-        if self.size >= self.max_cases:
-            self.refused += 1
-            return _EMPTY
-        if self.size == self.keys.shape[0]:
-            self._grow_cases()
-        i = self.size
-        for j in range(self.n_dims):
-            self.keys[i, j] = s[j]
-        self.act[i] = u
-        self.tag[i] = tag
-        self.q[i] = q0
-        self.e[i] = 0.0
-        coord = self._coord
-        self._coords(s, coord)
-        c = self._cell(coord)
-        if c < 0:
-            if self.n_cells == self.cell_coord.shape[0]:
-                self._grow_cells()
-            c = self.n_cells
-            self.n_cells += 1
-            for j in range(self.n_dims):
-                self.cell_coord[c, j] = coord[j]
-            slot = self._slot_of(coord)
-            while self.table[slot] != 0:
-                slot = (slot + 1) & (self.table.shape[0] - 1)
-            self.table[slot] = c + 1
-        if self.cell_len[c] == self.cell_cap[c]:
-            self._move_block(c)
-        p = self.cell_start[c] + self.cell_len[c]
-        for j in range(self.n_dims):
-            self.pool_keys[p, j] = s[j]
-        self.pool_idx[p] = i
-        self.cell_len[c] += 1
-        self.size += 1
-        return i
-
-    def _move_block(self, c):
-        """Give cell c's full block twice its capacity (4 for a new cell) at the pool's end; a
-        pool without room is first rebuilt, compacted, at twice its live size."""
-        cap = max(4, 2 * self.cell_cap[c])
-        if self.pool_used + cap > self.pool_idx.shape[0]:
-            live = cap
-            for b in range(self.n_cells):
-                live += self.cell_cap[b]
-            keys = np.zeros((2 * live, self.n_dims))
-            idx = np.zeros(2 * live, dtype=np.int64)
-            used = 0
-            for b in range(self.n_cells):
-                start, m = self.cell_start[b], self.cell_len[b]
-                keys[used : used + m] = self.pool_keys[start : start + m]
-                idx[used : used + m] = self.pool_idx[start : start + m]
-                self.cell_start[b] = used
-                used += self.cell_cap[b]
-            self.pool_keys = keys
-            self.pool_idx = idx
-            self.pool_used = used
-        start, m = self.cell_start[c], self.cell_len[c]
-        new = self.pool_used
-        self.pool_keys[new : new + m] = self.pool_keys[start : start + m]
-        self.pool_idx[new : new + m] = self.pool_idx[start : start + m]
-        self.cell_start[c] = new
-        self.cell_cap[c] = cap
-        self.pool_used += cap
+        return add(self, np.asarray(s, dtype=np.float64), float(u), int(tag), float(q0))
 
     def query(self, s, r):
-        """Every case with ‖s_i − s‖ ≤ r (state dimensions only; r ≤ cell_side): their indices
-        into ``found[:n]``, squared distances into ``found_d2[:n]``. Returns n. Exact."""
-        r2 = r * r
-        h = self.cell_side
-        base, coord, lo, hi = self._base, self._coord, self._lo, self._hi
-        for j in range(self.n_dims):
-            b = int(math.floor(s[j] / h))
-            base[j] = b
-            lo[j] = s[j] - b * h  # distance to the cell's lower face
-            hi[j] = (b + 1) * h - s[j]
-            lo[j] *= lo[j]
-            hi[j] *= hi[j]
-        n = 0
-        for o in range(self.offsets.shape[0]):
-            gap = 0.0
-            for j in range(self.n_dims):
-                off = self.offsets[o, j]
-                coord[j] = base[j] + off
-                if off < 0:
-                    gap += lo[j]
-                elif off > 0:
-                    gap += hi[j]
-            if gap > r2:
-                continue  # no point of that cell is within r
-            c = self._cell(coord)
-            if c < 0:
-                continue
-            start = self.cell_start[c]
-            for p in range(start + self.cell_len[c] - 1, start - 1, -1):  # newest first
-                d2 = 0.0
-                for j in range(self.n_dims):
-                    d = self.pool_keys[p, j] - s[j]
-                    d2 += d * d
-                if d2 <= r2:
-                    if n == self.found.shape[0]:
-                        self._grow_found()
-                    self.found[n] = self.pool_idx[p]
-                    self.found_d2[n] = d2
-                    n += 1
-        self.n_found = n
-        return n
+        return query(self, np.asarray(s, dtype=np.float64), float(r))
 
     def append_found(self, i, d2):
-        """Append case ``i`` (at squared state distance ``d2``) to the last query's answer."""
-        if self.n_found == self.found.shape[0]:
-            self._grow_found()
-        self.found[self.n_found] = i
-        self.found_d2[self.n_found] = d2
-        self.n_found += 1
-
-    def _grow_found(self):
-        new = 2 * self.found.shape[0]
-        self.found = _grow_i(self.found, new, 0)
-        self.found_d2 = _grow_f(self.found_d2, new, 0.0)
-        self.found_w = _grow_f(self.found_w, new, 0.0)
-
-    # ------------------------------------------------------------------------ eligibility
+        append_found(self, int(i), float(d2))
 
     def clear_traces(self):
-        """e ← 0 (an episode start)."""
-        for k in range(self.n_active):
-            self.e[self.active[k]] = 0.0
-        self.n_active = 0
+        clear_traces(self)
 
     def decay_traces(self, factor, threshold):
-        """e ← factor·e on every active case; cases whose |e| falls below ``threshold`` get
-        e = 0 exactly and leave the active list (keeps the per-step cost bounded)."""
-        m = 0
-        for k in range(self.n_active):
-            i = self.active[k]
-            v = self.e[i] * factor
-            if abs(v) < threshold:
-                self.e[i] = 0.0
-            else:
-                self.e[i] = v
-                self.active[m] = i
-                m += 1
-        self.n_active = m
+        decay_traces(self, float(factor), float(threshold))
 
     def add_trace(self, i, w):
-        """e_i ← e_i + w (accumulating trace); case i joins the active list if it was not in it."""
-        if self.e[i] == 0.0 and w != 0.0:
-            if self.n_active == self.active.shape[0]:
-                self.active = _grow_i(self.active, 2 * self.active.shape[0], 0)
-            self.active[self.n_active] = i
-            self.n_active += 1
-        self.e[i] += w
-        if self.e[i] == 0.0:  # cancelled exactly: keep "active ⇔ e ≠ 0"
-            self._drop(i)
-
-    def _drop(self, i):
-        for k in range(self.n_active):
-            if self.active[k] == i:
-                self.active[k] = self.active[self.n_active - 1]
-                self.n_active -= 1
-                return
+        add_trace(self, int(i), float(w))
 
     def apply_traces(self, step):
-        """q_i ← q_i + step·e_i on every active case (step = α δ)."""
-        for k in range(self.n_active):
-            i = self.active[k]
-            self.q[i] += step * self.e[i]
+        apply_traces(self, float(step))
+
+
+structref.define_boxing(CaseMemoryType, CaseMemory)
+
+
+@numba.njit(cache=True)
+def _get_n_dims(m):  # pragma: no cover - compiled
+    return m.n_dims
+
+
+@numba.njit(cache=True)
+def _get_size(m):  # pragma: no cover - compiled
+    return m.size
+
+
+@numba.njit(cache=True)
+def _get_max_cases(m):  # pragma: no cover - compiled
+    return m.max_cases
+
+
+@numba.njit(cache=True)
+def _get_refused(m):  # pragma: no cover - compiled
+    return m.refused
+
+
+@numba.njit(cache=True)
+def _get_keys(m):  # pragma: no cover - compiled
+    return m.keys
+
+
+@numba.njit(cache=True)
+def _get_act(m):  # pragma: no cover - compiled
+    return m.act
+
+
+@numba.njit(cache=True)
+def _get_tag(m):  # pragma: no cover - compiled
+    return m.tag
+
+
+@numba.njit(cache=True)
+def _get_q(m):  # pragma: no cover - compiled
+    return m.q
+
+
+@numba.njit(cache=True)
+def _get_e(m):  # pragma: no cover - compiled
+    return m.e
+
+
+@numba.njit(cache=True)
+def _get_cell_side(m):  # pragma: no cover - compiled
+    return m.cell_side
+
+
+@numba.njit(cache=True)
+def _get_n_cells(m):  # pragma: no cover - compiled
+    return m.n_cells
+
+
+@numba.njit(cache=True)
+def _get_active(m):  # pragma: no cover - compiled
+    return m.active
+
+
+@numba.njit(cache=True)
+def _get_n_active(m):  # pragma: no cover - compiled
+    return m.n_active
+
+
+@numba.njit(cache=True)
+def _get_found(m):  # pragma: no cover - compiled
+    return m.found
+
+
+@numba.njit(cache=True)
+def _get_found_d2(m):  # pragma: no cover - compiled
+    return m.found_d2
+
+
+@numba.njit(cache=True)
+def _get_found_w(m):  # pragma: no cover - compiled
+    return m.found_w
+
+
+@numba.njit(cache=True)
+def _get_n_found(m):  # pragma: no cover - compiled
+    return m.n_found
+
+
+@numba.njit(cache=True)
+def _new(n_dims, cell_side, capacity, max_cases):  # pragma: no cover - compiled
+    m = structref.new(MEMORY_TYPE)
+    _init(m, n_dims, cell_side, capacity, max_cases)
+    return m
+
+
+@numba.njit(cache=True)
+def _init(m, n_dims, cell_side, capacity, max_cases):  # pragma: no cover - compiled
+    m.n_dims = n_dims
+    m.size = 0
+    m.max_cases = max_cases
+    m.refused = 0
+    cap = max(capacity, 16)
+    m.keys = np.zeros((cap, n_dims))
+    m.act = np.zeros(cap)
+    m.tag = np.zeros(cap, dtype=np.int64)
+    m.q = np.zeros(cap)
+    m.e = np.zeros(cap)
+    m.cell_side = cell_side
+    m.n_cells = 0
+    m.cell_coord = np.zeros((cap, n_dims), dtype=np.int64)
+    m.cell_start = np.zeros(cap, dtype=np.int64)
+    m.cell_len = np.zeros(cap, dtype=np.int64)
+    m.cell_cap = np.zeros(cap, dtype=np.int64)
+    m.pool_keys = np.zeros((4 * cap, n_dims))
+    m.pool_idx = np.zeros(4 * cap, dtype=np.int64)
+    m.pool_used = 0
+    m.table = np.zeros(4 * cap, dtype=np.int64)  # cell id + 1; 0 = empty slot
+    n_off = 3**n_dims
+    m.offsets = np.zeros((n_off, n_dims), dtype=np.int64)
+    for o in range(n_off):
+        rest = o
+        for j in range(n_dims):
+            m.offsets[o, j] = rest % 3 - 1
+            rest //= 3
+    m.active = np.zeros(64, dtype=np.int64)
+    m.n_active = 0
+    m.found = np.zeros(256, dtype=np.int64)
+    m.found_d2 = np.zeros(256)
+    m.found_w = np.zeros(256)
+    m.n_found = 0
+    m.scr_base = np.zeros(n_dims, dtype=np.int64)
+    m.scr_coord = np.zeros(n_dims, dtype=np.int64)
+    m.scr_lo = np.zeros(n_dims)
+    m.scr_hi = np.zeros(n_dims)
+
+
+# ------------------------------------------------------------------------ storage
+
+
+@numba.njit(cache=True)
+def capacity(m):  # pragma: no cover - compiled
+    return m.keys.shape[0]
+
+
+@numba.njit(cache=True)
+def _grow_cases(m):  # pragma: no cover - compiled
+    cap = m.keys.shape[0]
+    new = 2 * cap
+    keys = np.zeros((new, m.n_dims))
+    keys[:cap] = m.keys
+    m.keys = keys
+    m.act = _grow_f(m.act, new, 0.0)
+    m.q = _grow_f(m.q, new, 0.0)
+    m.e = _grow_f(m.e, new, 0.0)
+    m.tag = _grow_i(m.tag, new, 0)
+
+
+@numba.njit(cache=True)
+def _grow_cells(m):  # pragma: no cover - compiled
+    cap = m.cell_coord.shape[0]
+    new = 2 * cap
+    cc = np.zeros((new, m.n_dims), dtype=np.int64)
+    cc[:cap] = m.cell_coord
+    m.cell_coord = cc
+    m.cell_start = _grow_i(m.cell_start, new, 0)
+    m.cell_len = _grow_i(m.cell_len, new, 0)
+    m.cell_cap = _grow_i(m.cell_cap, new, 0)
+    # rebuild the hash table at 4× the cell capacity (load ≤ 1/4)
+    m.table = np.zeros(4 * new, dtype=np.int64)
+    for c in range(m.n_cells):
+        slot = _slot_of(m, m.cell_coord[c])
+        while m.table[slot] != 0:
+            slot = (slot + 1) & (m.table.shape[0] - 1)
+        m.table[slot] = c + 1
+
+
+# ------------------------------------------------------------------------ grid
+
+
+@numba.njit(cache=True)
+def _slot_of(m, coord):  # pragma: no cover - compiled
+    h = 0
+    for j in range(coord.shape[0]):
+        h = (h ^ coord[j]) * _H1
+    h ^= h >> 29
+    h *= _H2
+    h ^= h >> 32
+    return h & (m.table.shape[0] - 1)
+
+
+@numba.njit(cache=True)
+def _cell(m, coord):  # pragma: no cover - compiled
+    """The cell id of grid coordinates ``coord``, or −1 if no case lies in that cell."""
+    mask = m.table.shape[0] - 1
+    slot = _slot_of(m, coord)
+    while True:
+        c = m.table[slot] - 1
+        if c < 0:
+            return _EMPTY
+        same = True
+        for j in range(m.n_dims):
+            if m.cell_coord[c, j] != coord[j]:
+                same = False
+                break
+        if same:
+            return c
+        slot = (slot + 1) & mask
+
+
+@numba.njit(cache=True)
+def _coords(m, s, out):  # pragma: no cover - compiled
+    for j in range(m.n_dims):
+        out[j] = int(math.floor(s[j] / m.cell_side))
+
+
+@numba.njit(cache=True)
+def add(m, s, u, tag, q0):  # pragma: no cover - compiled
+    """Store the case (s, u) with value ``q0``, eligibility 0. Returns its index, or −1 (and
+    counts a refusal) once ``max_cases`` are stored."""
+    if m.size >= m.max_cases:
+        m.refused += 1
+        return _EMPTY
+    if m.size == m.keys.shape[0]:
+        _grow_cases(m)
+    i = m.size
+    for j in range(m.n_dims):
+        m.keys[i, j] = s[j]
+    m.act[i] = u
+    m.tag[i] = tag
+    m.q[i] = q0
+    m.e[i] = 0.0
+    coord = m.scr_coord
+    _coords(m, s, coord)
+    c = _cell(m, coord)
+    if c < 0:
+        if m.n_cells == m.cell_coord.shape[0]:
+            _grow_cells(m)
+        c = m.n_cells
+        m.n_cells += 1
+        for j in range(m.n_dims):
+            m.cell_coord[c, j] = coord[j]
+        slot = _slot_of(m, coord)
+        while m.table[slot] != 0:
+            slot = (slot + 1) & (m.table.shape[0] - 1)
+        m.table[slot] = c + 1
+    if m.cell_len[c] == m.cell_cap[c]:
+        _move_block(m, c)
+    p = m.cell_start[c] + m.cell_len[c]
+    for j in range(m.n_dims):
+        m.pool_keys[p, j] = s[j]
+    m.pool_idx[p] = i
+    m.cell_len[c] += 1
+    m.size += 1
+    return i
+
+
+@numba.njit(cache=True)
+def _move_block(m, c):  # pragma: no cover - compiled
+    """Give cell c's full block twice its capacity (4 for a new cell) at the pool's end; a
+    pool without room is first rebuilt, compacted, at twice its live size."""
+    cap = max(4, 2 * m.cell_cap[c])
+    if m.pool_used + cap > m.pool_idx.shape[0]:
+        live = cap
+        for b in range(m.n_cells):
+            live += m.cell_cap[b]
+        keys = np.zeros((2 * live, m.n_dims))
+        idx = np.zeros(2 * live, dtype=np.int64)
+        used = 0
+        for b in range(m.n_cells):
+            start, ln = m.cell_start[b], m.cell_len[b]
+            keys[used : used + ln] = m.pool_keys[start : start + ln]
+            idx[used : used + ln] = m.pool_idx[start : start + ln]
+            m.cell_start[b] = used
+            used += m.cell_cap[b]
+        m.pool_keys = keys
+        m.pool_idx = idx
+        m.pool_used = used
+    start, ln = m.cell_start[c], m.cell_len[c]
+    new = m.pool_used
+    m.pool_keys[new : new + ln] = m.pool_keys[start : start + ln]
+    m.pool_idx[new : new + ln] = m.pool_idx[start : start + ln]
+    m.cell_start[c] = new
+    m.cell_cap[c] = cap
+    m.pool_used += cap
+
+
+@numba.njit(cache=True)
+def query(m, s, r):  # pragma: no cover - compiled
+    """Every case with ‖s_i − s‖ ≤ r (state dimensions only; r ≤ cell_side): their indices
+    into ``found[:n]``, squared distances into ``found_d2[:n]``. Returns n. Exact."""
+    r2 = r * r
+    h = m.cell_side
+    base, coord, lo, hi = m.scr_base, m.scr_coord, m.scr_lo, m.scr_hi
+    for j in range(m.n_dims):
+        b = int(math.floor(s[j] / h))
+        base[j] = b
+        lo[j] = s[j] - b * h  # distance to the cell's lower face
+        hi[j] = (b + 1) * h - s[j]
+        lo[j] *= lo[j]
+        hi[j] *= hi[j]
+    n = 0
+    for o in range(m.offsets.shape[0]):
+        gap = 0.0
+        for j in range(m.n_dims):
+            off = m.offsets[o, j]
+            coord[j] = base[j] + off
+            if off < 0:
+                gap += lo[j]
+            elif off > 0:
+                gap += hi[j]
+        if gap > r2:
+            continue  # no point of that cell is within r
+        c = _cell(m, coord)
+        if c < 0:
+            continue
+        start = m.cell_start[c]
+        for p in range(start + m.cell_len[c] - 1, start - 1, -1):  # newest first
+            d2 = 0.0
+            for j in range(m.n_dims):
+                d = m.pool_keys[p, j] - s[j]
+                d2 += d * d
+            if d2 <= r2:
+                if n == m.found.shape[0]:
+                    _grow_found(m)
+                m.found[n] = m.pool_idx[p]
+                m.found_d2[n] = d2
+                n += 1
+    m.n_found = n
+    return n
+
+
+@numba.njit(cache=True)
+def append_found(m, i, d2):  # pragma: no cover - compiled
+    """Append case ``i`` (at squared state distance ``d2``) to the last query's answer."""
+    if m.n_found == m.found.shape[0]:
+        _grow_found(m)
+    m.found[m.n_found] = i
+    m.found_d2[m.n_found] = d2
+    m.n_found += 1
+
+
+@numba.njit(cache=True)
+def _grow_found(m):  # pragma: no cover - compiled
+    new = 2 * m.found.shape[0]
+    m.found = _grow_i(m.found, new, 0)
+    m.found_d2 = _grow_f(m.found_d2, new, 0.0)
+    m.found_w = _grow_f(m.found_w, new, 0.0)
+
+
+# ------------------------------------------------------------------------ eligibility
+
+
+@numba.njit(cache=True)
+def clear_traces(m):  # pragma: no cover - compiled
+    """e ← 0 (an episode start)."""
+    for k in range(m.n_active):
+        m.e[m.active[k]] = 0.0
+    m.n_active = 0
+
+
+@numba.njit(cache=True)
+def decay_traces(m, factor, threshold):  # pragma: no cover - compiled
+    """e ← factor·e on every active case; cases whose |e| falls below ``threshold`` get
+    e = 0 exactly and leave the active list (keeps the per-step cost bounded)."""
+    kept = 0
+    for k in range(m.n_active):
+        i = m.active[k]
+        v = m.e[i] * factor
+        if abs(v) < threshold:
+            m.e[i] = 0.0
+        else:
+            m.e[i] = v
+            m.active[kept] = i
+            kept += 1
+    m.n_active = kept
+
+
+@numba.njit(cache=True)
+def add_trace(m, i, w):  # pragma: no cover - compiled
+    """e_i ← e_i + w (accumulating trace); case i joins the active list if it was not in it."""
+    if m.e[i] == 0.0 and w != 0.0:
+        if m.n_active == m.active.shape[0]:
+            m.active = _grow_i(m.active, 2 * m.active.shape[0], 0)
+        m.active[m.n_active] = i
+        m.n_active += 1
+    m.e[i] += w
+    if m.e[i] == 0.0:  # cancelled exactly: keep "active ⇔ e ≠ 0"
+        _drop(m, i)
+
+
+@numba.njit(cache=True)
+def _drop(m, i):  # pragma: no cover - compiled
+    for k in range(m.n_active):
+        if m.active[k] == i:
+            m.active[k] = m.active[m.n_active - 1]
+            m.n_active -= 1
+            return
+
+
+@numba.njit(cache=True)
+def apply_traces(m, step):  # pragma: no cover - compiled
+    """q_i ← q_i + step·e_i on every active case (step = α δ)."""
+    for k in range(m.n_active):
+        i = m.active[k]
+        m.q[i] += step * m.e[i]
 
 
 @numba.njit(cache=True)
@@ -392,7 +584,7 @@ def new_memory(
     if capacity < 1 or max_cases < 1:
         raise ValueError(f"capacity and max_cases must be >= 1, got {capacity}, {max_cases}")
     cap = 1 << max(4, int(capacity - 1).bit_length())  # a power of 2: the hash masks by it
-    return CaseMemory(n_dims, float(cell_side), cap, int(max_cases))
+    return _new(n_dims, float(cell_side), cap, int(max_cases))
 
 
 @numba.njit(cache=True)
@@ -407,7 +599,7 @@ def kernel_estimate(mem, s, u, tau_x, tau_u, cutoff, k_max, default, weights):  
     (length ≥ mem.size; zero elsewhere) and returns Q. Overwrites the memory's last query.
     """
     weights[:] = 0.0
-    n = mem.query(s, cutoff * tau_x)
+    n = query(mem, s, cutoff * tau_x)
     d = np.empty(n)
     idx = np.empty(n, dtype=np.int64)
     m = 0

@@ -100,6 +100,7 @@ import numba
 import numpy as np
 from numba.core.typing.typeof import typeof_impl
 
+from agents import case_memory as cm
 from agents.case_memory import CaseMemory, new_memory
 from agents.kernel_tools import egreedy_ties, exp, new_stream
 from agents.q_mlp import ACTIONS
@@ -317,11 +318,11 @@ class _TypedState(SarsaCabaState):
     """A :class:`SarsaCabaState` that remembers its numba type.
 
     Every call from Python into a compiled function types its arguments. numba's C fast path
-    types a tuple of arrays in well under a microsecond, but not one that holds a jitclass
-    instance (the memory): the whole tuple then goes through numba's Python ``typeof``, about
-    80 µs per call, several times per episode (``begin_episode``, each chunk of
+    types a tuple of arrays in well under a microsecond, but not one that holds a structref
+    (the memory, ``agents.case_memory``): the whole tuple then goes through numba's Python
+    ``typeof``, tens of µs per call, several times per episode (``begin_episode``, each chunk of
     ``study.fastloop.run_steps``, each per-step call). The state's members never change (a
-    tuple; the memory's arrays change inside the jitclass, its type does not), so its type is
+    tuple; the memory's arrays change inside the structref, its type does not), so its type is
     computed once and kept in the instance's ``__dict__``."""
 
     def __getstate__(self):  # pickling: the cache is not part of the state
@@ -477,7 +478,7 @@ def _apply_fit(st, k, n, thr, trace):  # pragma: no cover - compiled
             i = mem.found[c]
             q += h * mem.q[i]
             if trace:
-                mem.add_trace(i, h)
+                cm.add_trace(mem, i, h)
     return q
 
 
@@ -494,7 +495,7 @@ def _search(st):  # pragma: no cover - compiled
     """Query the memory around s and write Q(s, a_k) for every action into st.q."""
     mem = st.mem
     tx = st.hp[_H_TX]
-    n = mem.query(st.s, st.hp[_H_CUT] * tx)
+    n = cm.query(mem, st.s, st.hp[_H_CUT] * tx)
     inv = st.hp[_H_IX2]
     for c in range(n):
         mem.found_w[c] = exp(-mem.found_d2[c] * inv)  # libm's exp, inlined (kernel_tools)
@@ -569,26 +570,26 @@ def _learn_at(st, kt):  # pragma: no cover - compiled
         else:
             num, den = _score(st, kt, n, _threshold(st, kt, n))
             q_new = num / den if den > 0.0 else q0
-        i = mem.add(st.s, st.a_in[kt], kt, q_new)
+        i = cm.add(mem, st.s, st.a_in[kt], kt, q_new)
         if i >= 0:
-            mem.append_found(i, 0.0)
+            cm.append_found(mem, i, 0.0)
             mem.found_w[mem.n_found - 1] = 1.0
             n = mem.n_found
     thr = _threshold(st, kt, n)
     if linear:
         den = _fit(st, kt, n, thr)
-        mem.decay_traces(hp[_H_GAMMA] * hp[_H_LAM], hp[_H_TRACE])
+        cm.decay_traces(mem, hp[_H_GAMMA] * hp[_H_LAM], hp[_H_TRACE])
         if den <= 0.0:
             return q0
         return _apply_fit(st, kt, n, thr, True)
     num, den = _score(st, kt, n, thr)
-    mem.decay_traces(hp[_H_GAMMA] * hp[_H_LAM], hp[_H_TRACE])
+    cm.decay_traces(mem, hp[_H_GAMMA] * hp[_H_LAM], hp[_H_TRACE])
     if den <= 0.0:
         return q0
     for c in range(n):
         w = _weight(st, kt, c, thr)
         if w >= 0.0:
-            mem.add_trace(mem.found[c], w / den)
+            cm.add_trace(mem, mem.found[c], w / den)
     return num / den
 
 
@@ -622,9 +623,9 @@ def _learn_average(st, kt):  # pragma: no cover - compiled
     td = hp[_H_TD] / hp[_H_TX]
     if dmin > td * td:  # farther than τd from every case (ρ = τkˣ·D): a new case
         q_new = num / den if den > 0.0 else hp[_H_Q0]
-        i = mem.add(st.s, st.a_in[kt], kt, q_new)
+        i = cm.add(mem, st.s, st.a_in[kt], kt, q_new)
         if i >= 0:
-            mem.append_found(i, 0.0)
+            cm.append_found(mem, i, 0.0)
             fw = mem.found_w  # append_found may have grown the scratch arrays
             fw[mem.n_found - 1] = 1.0
             found, fd2 = mem.found, mem.found_d2
@@ -632,7 +633,7 @@ def _learn_average(st, kt):  # pragma: no cover - compiled
             num += w * q_new
             den += w
             n = mem.n_found
-    mem.decay_traces(hp[_H_GAMMA] * hp[_H_LAM], hp[_H_TRACE])
+    cm.decay_traces(mem, hp[_H_GAMMA] * hp[_H_LAM], hp[_H_TRACE])
     if den <= 0.0:
         return hp[_H_Q0]
     tag = mem.tag  # add may have grown the case arrays
@@ -640,7 +641,7 @@ def _learn_average(st, kt):  # pragma: no cover - compiled
         i = found[c]
         t = tag[i]
         if fd2[c] * inv + a2[t] <= cut2:
-            mem.add_trace(i, fw[c] * ka[t] / den)
+            cm.add_trace(mem, i, fw[c] * ka[t] / den)
     return num / den
 
 
@@ -648,7 +649,7 @@ def _learn_average(st, kt):  # pragma: no cover - compiled
 def _begin(st, obs, learn):  # pragma: no cover - compiled
     """Start an episode: clear the traces, fill the window with o_0 and action 0, choose a_0."""
     if learn:
-        st.mem.clear_traces()
+        cm.clear_traces(st.mem)
     begin_window(st.s, obs, st.rescale, st.gain, st.ist[_I_DEPTH], st.ist[_I_CODE])
     _search(st)
     k = egreedy_ties(st.q, st.hp[_H_EPS], learn, st.stream)
@@ -680,7 +681,7 @@ def _advance(st, obs, r, learn, failed, act):  # pragma: no cover - compiled
         else:
             k = -1
     if learn:
-        st.mem.apply_traces(hp[_H_ALPHA] * delta)
+        cm.apply_traces(st.mem, hp[_H_ALPHA] * delta)
     return k
 
 

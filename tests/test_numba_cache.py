@@ -39,3 +39,39 @@ def test_the_folder_name_changes_when_a_hashed_file_changes(tmp_path, monkeypatc
     assert _numba_cache.source_digest() == first
     f.write_text("x = 2\n")  # compiled code changed: a fresh cache
     assert _numba_cache.source_digest() != first
+
+
+_CABA_RUN = """
+from study import registry, runner
+from study.spec import Budgets
+registry.load_builtin()
+spec = runner.build_spec("1b", "sarsa-caba", 0, budgets=Budgets(max_episodes=3))
+for door in ("step", "episode"):
+    runner.run(spec, door=door)
+"""
+
+
+def test_a_second_process_loads_sarsa_caba_from_the_cache_instead_of_compiling():
+    """The case memory is a structref, not a jitclass: a jitclass's numba type carries the
+    class's id, different in every process, so every function taking the memory missed the
+    cache, compiled again (about 45 s a process) and added one more entry to the cache each
+    time (numba issues #6522, #9659). A second process running the same kernels through both
+    doors must load every one of them (numba's cache debug output: no "data saved")."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_DEBUG_CACHE="1")
+    outs = []
+    for _ in range(2):
+        done = subprocess.run(
+            [sys.executable, "-c", _CABA_RUN],
+            cwd=ROOT, env=env, capture_output=True, text=True, timeout=900,
+        )  # fmt: skip
+        assert done.returncode == 0, done.stderr[-2000:]
+        outs.append(done.stdout + done.stderr)
+    saved = [line for line in outs[1].splitlines() if "data saved" in line]
+    assert not saved, saved[:5]
+    loaded = [line for line in outs[1].splitlines() if "data loaded" in line]
+    for kernel in ("case_memory._new", "sarsa_caba._begin", "sarsa_caba._step", "sarsa_caba._run"):
+        assert any(kernel in line for line in loaded), (kernel, loaded)
