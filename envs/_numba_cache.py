@@ -8,20 +8,30 @@ holds compiled code — ``envs/``, ``agents/`` and ``study/fastloop.py`` (:data:
 checks that no other module of ``study`` compiles anything) — and of numba's and Python's
 versions: any change to any of them starts a fresh folder, while an edit of the harness's plain
 Python (reports, CLI) keeps the cache. ``NUMBA_CACHE_DIR`` set by the user is left alone.
+
+Every source change leaves the previous folder behind (tens to hundreds of MB each: 25 folders,
+1.4 GB, on this project's machine after a few weeks of commits). So each process marks its
+folder as used (its modification time) and removes the sibling folders that no process has used
+for :data:`KEEP_DAYS` days. A folder in use is marked at every process start, so only trees
+nobody has run for that long lose their cache (and would only compile again).
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import sys
+import time
 from pathlib import Path
 
-__all__ = ["SOURCES", "configure", "source_digest"]
+__all__ = ["KEEP_DAYS", "SOURCES", "configure", "prune", "source_digest"]
 
 _ROOT = Path(__file__).resolve().parent.parent
 #: Folders and files whose compiled code the cache holds (relative to the project root).
 SOURCES = ("envs", "agents", "study/fastloop.py")
+#: Sibling cache folders unused for this many days are removed (module docstring).
+KEEP_DAYS = 14
 
 
 def source_digest() -> str:
@@ -45,12 +55,34 @@ def configure() -> None:
     folder = base / f"numba-{source_digest()}"
     try:
         folder.mkdir(parents=True, exist_ok=True)
+        os.utime(folder)  # in use: keeps it from being pruned by other trees' processes
     except OSError:
         return  # not writable: numba compiles in memory as before
+    prune(base, keep=folder)
     import numba
 
     os.environ["NUMBA_CACHE_DIR"] = str(folder)  # inherited by worker processes
     numba.config.CACHE_DIR = str(folder)
+
+
+def prune(base: Path, keep: Path, days: float = KEEP_DAYS) -> list[Path]:
+    """Remove the ``numba-*`` folders in ``base`` other than ``keep`` that no process has used
+    for ``days`` days; returns those removed. Errors (a folder removed meanwhile, no permission)
+    are ignored: pruning is housekeeping, never a reason to fail a command."""
+    cutoff = time.time() - days * 86400.0
+    removed = []
+    try:
+        folders = [p for p in base.glob("numba-*") if p.is_dir() and p != keep]
+    except OSError:
+        return removed
+    for p in folders:
+        try:
+            if p.stat().st_mtime < cutoff:
+                shutil.rmtree(p, ignore_errors=True)
+                removed.append(p)
+        except OSError:
+            continue
+    return removed
 
 
 configure()  # on import: before any compiled function of the project is defined

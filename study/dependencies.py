@@ -29,9 +29,10 @@ top-level package (a plugin's). Two rules keep the map to what can change a run'
 * importing ``agents.kernel_tools`` does not make a method depend on ``agents/__init__.py`` (which
   imports every built-in method): a package's ``__init__`` counts only when it is imported itself
   (``import envs``, or ``from envs import NPoleCartEnv``);
-* ``study.registry``, ``study.provenance`` and this module are bookkeeping: what the registry
-  resolves (the config) is in the spec and hence the key; the other two only describe the run.
-  A bookkeeping module in an older record's map is ignored.
+* ``study.registry``, ``study.provenance``, this module and ``envs._numba_cache`` are
+  bookkeeping: what the registry resolves (the config) is in the spec and hence the key; the
+  next two only describe the run, and the last only says where numba keeps compiled code. A
+  bookkeeping module in an older record's map is ignored.
 
 The hashes are *not* part of the key, on purpose: adding this map did not make any committed
 record stale, and a change in shared code is reported (``study run`` and ``study report`` name
@@ -66,7 +67,9 @@ __all__ = [
 #: The modules that run every method and count its episodes.
 HARNESS = ("study.runner",)
 #: Modules whose changes cannot change a run's course (see the module docstring).
-BOOKKEEPING = frozenset({"study.registry", "study.provenance", "study.dependencies"})
+BOOKKEEPING = frozenset(
+    {"study.registry", "study.provenance", "study.dependencies", "envs._numba_cache"}
+)
 PROJECT = frozenset({"agents", "envs", "study"})
 
 

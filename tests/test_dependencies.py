@@ -191,6 +191,11 @@ def test_a_docstring_or_comment_edit_is_not_a_change_but_code_is(tmp_path, monke
 def test_bookkeeping_modules_in_an_older_map_are_ignored():
     assert dependencies.changed({"a": "1", "study.dependencies": "x"}, {"a": "1"}) == []
     assert "study.dependencies" not in dependencies.current("agents.q_mlp")
+    # where numba keeps compiled code (and its pruning) cannot change a run: an edit of it must
+    # not report every committed record as made with changed code
+    assert "envs._numba_cache" not in dependencies.current("agents.q_mlp")
+    old = {"a": "1", "envs._numba_cache": "ast:000000000000"}
+    assert dependencies.changed(old, {"a": "1", "envs._numba_cache": "ast:111111111111"}) == []
 
 
 def test_a_records_map_is_the_code_the_sweep_started_with(tmp_path, monkeypatch):

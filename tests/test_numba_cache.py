@@ -75,3 +75,33 @@ def test_a_second_process_loads_sarsa_caba_from_the_cache_instead_of_compiling()
     loaded = [line for line in outs[1].splitlines() if "data loaded" in line]
     for kernel in ("case_memory._new", "sarsa_caba._begin", "sarsa_caba._step", "sarsa_caba._run"):
         assert any(kernel in line for line in loaded), (kernel, loaded)
+
+
+def test_configure_marks_its_folder_and_prunes_only_folders_unused_for_keep_days(
+    tmp_path, monkeypatch
+):
+    import os
+    import time
+
+    import numba
+
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(numba.config, "CACHE_DIR", numba.config.CACHE_DIR)
+    base = tmp_path / "polestudy"
+    old, recent, other = base / "numba-0ld", base / "numba-recent", base / "not-a-cache"
+    for p in (old, recent, other):
+        (p / "sub").mkdir(parents=True)
+    long_ago = time.time() - (_numba_cache.KEEP_DAYS + 1) * 86400
+    recently = time.time() - (_numba_cache.KEEP_DAYS - 1) * 86400
+    os.utime(old, (long_ago, long_ago))
+    os.utime(other, (long_ago, long_ago))
+    os.utime(recent, (recently, recently))
+    mine = base / f"numba-{_numba_cache.source_digest()}"
+    mine.mkdir()
+    os.utime(mine, (long_ago, long_ago))  # this tree's own folder, unused for long: kept, marked
+    _numba_cache.configure()
+    assert str(mine) == numba.config.CACHE_DIR
+    assert mine.is_dir() and mine.stat().st_mtime > time.time() - 60
+    assert not old.exists()
+    assert recent.is_dir() and other.is_dir()  # used within KEEP_DAYS; not numba's
