@@ -214,7 +214,8 @@ class SarsaCabaConfig(RepresentationConfig):
     average) and moves it toward the average as it grows. Not in any source (Atkeson, Moore &
     Schaal 1997 use ridge regression for the same purpose in locally weighted learning)."""
     max_cases: int = 1_000_000
-    """A hard limit on the memory (about 150 MB on 1a at the limit); beyond it no case is added
+    """A hard limit on the memory (up to about 350 MB on 1a at the limit: the cases, their states
+    again in the grid's pool, each array up to twice what it holds); beyond it no case is added
     and the memory counts the refusals (``memory.refused``). Not in any source; a guard against
     exhausting a shared machine, not a parameter."""
     actions: tuple[float, ...] = ACTIONS
@@ -517,11 +518,12 @@ def _average_all(st, n):  # pragma: no cover - compiled
     """st.q[k] = Σ K q / Σ K for every action k at once, every case within the cutoff (the
     default reading: no k-limit, the kernel average), over the first n candidates of the last
     query. The same sums as ``_score`` for each k, term by term in the same order (so the same
-    floating-point result), with the loops turned round: one pass over the candidates, each
-    adding its term to all 26 actions' sums (a candidate outside an action's cutoff adds 0).
-    The inner loop runs over actions along a contiguous row of the (symmetric) action tables,
-    without a data-dependent branch, which the compiler vectorises; candidate-outer it was about
-    seven times slower (a mispredicted branch per candidate and action)."""
+    floating-point result: a candidate outside an action's cutoff adds +0.0, which leaves a sum
+    unchanged, since no sum here can be −0.0), with the loops turned round: one pass over the
+    candidates (outer), each adding its term to all 26 actions' sums (inner). The inner loop
+    runs over actions along a contiguous row of the (symmetric) action tables, without a
+    data-dependent branch, which the compiler vectorises; the action-outer loops of ``_score``,
+    with a branch per candidate and action, took about seven times as long."""
     mem = st.mem
     fd2, fw, found, tag, qv = mem.found_d2, mem.found_w, mem.found, mem.tag, mem.q
     a2, ka = st.a2, st.ka  # symmetric: row t holds every action's entry for a case of action t
@@ -538,9 +540,10 @@ def _average_all(st, n):  # pragma: no cover - compiled
         t = tag[i]
         qi = qv[i]
         for k in range(na):
-            w = w0 * ka[t, k] if d + a2[t, k] <= cut2 else 0.0
-            num[k] += w * qi
-            den[k] += w
+            inside = d + a2[t, k] <= cut2
+            w = w0 * ka[t, k]
+            num[k] += w * qi if inside else 0.0  # selected, not multiplied by 0: an inf or NaN
+            den[k] += w if inside else 0.0  # q outside the cutoff must not reach the sum
     q0 = st.hp[_H_Q0]
     for k in range(na):
         st.q[k] = num[k] / den[k] if den[k] > 0.0 else q0
@@ -744,13 +747,17 @@ class SarsaCabaAgent(KernelDoor):
             c.tau_ku * c.width_unit,
         )
         a2 = ((a_in[:, None] - a_in[None, :]) / tau_ku) ** 2
+        ka = np.exp(-a2)
+        if not (np.array_equal(a2, a2.T) and np.array_equal(ka, ka.T)):
+            # _average_all and _learn_average read row t for a case of action t
+            raise RuntimeError("the action kernel tables are not exactly symmetric")
         self.state = _TypedState(
             mem=new_memory(self.n_state, c.kernel_cutoff * tau_kx, max_cases=c.max_cases),
             s=np.zeros(self.n_state),
             forces=forces,
             a_in=a_in,
             a2=a2,
-            ka=np.exp(-a2),
+            ka=ka,
             q=np.zeros(len(forces)),
             acc=np.zeros((2, len(forces))),
             stream=new_stream(rng),

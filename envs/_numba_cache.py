@@ -11,13 +11,17 @@ Python (reports, CLI) keeps the cache. ``NUMBA_CACHE_DIR`` set by the user is le
 
 Every source change leaves the previous folder behind (tens to hundreds of MB each: 25 folders,
 1.4 GB, on this project's machine after a few weeks of commits). So each process marks its
-folder as used (its modification time) and removes the sibling folders that no process has used
-for :data:`KEEP_DAYS` days. A folder in use is marked at every process start, so only trees
-nobody has run for that long lose their cache (and would only compile again).
+folder as used (its modification time; a worker that inherits the folder through
+``NUMBA_CACHE_DIR`` marks it too) and removes the sibling folders unused for :data:`KEEP_DAYS`
+days, judged by the newest modification time of the folder and of its subfolders (numba
+rewrites an index there whenever it saves code). Only a tree that no process has started from
+for that long loses its cache, and would only compile again; a single process running longer
+than that without starting a worker could see its folder go and would then compile in memory.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import shutil
@@ -31,7 +35,7 @@ _ROOT = Path(__file__).resolve().parent.parent
 #: Folders and files whose compiled code the cache holds (relative to the project root).
 SOURCES = ("envs", "agents", "study/fastloop.py")
 #: Sibling cache folders unused for this many days are removed (module docstring).
-KEEP_DAYS = 14
+KEEP_DAYS = 30
 
 
 def source_digest() -> str:
@@ -49,9 +53,15 @@ def source_digest() -> str:
 
 def configure() -> None:
     """Point numba's cache at the folder of this source tree (unless the user chose one)."""
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return
     base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "polestudy"
+    inherited = os.environ.get("NUMBA_CACHE_DIR")
+    if inherited:
+        here = Path(inherited)
+        if here.parent == base and here.name.startswith("numba-"):
+            # a worker of a sweep (or a process started from one): mark the folder used
+            with contextlib.suppress(OSError):
+                os.utime(here)
+        return
     folder = base / f"numba-{source_digest()}"
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -77,9 +87,11 @@ def prune(base: Path, keep: Path, days: float = KEEP_DAYS) -> list[Path]:
         return removed
     for p in folders:
         try:
-            if p.stat().st_mtime < cutoff:
+            used = max([p.stat().st_mtime] + [q.stat().st_mtime for q in p.iterdir() if q.is_dir()])
+            if used < cutoff:
                 shutil.rmtree(p, ignore_errors=True)
-                removed.append(p)
+                if not p.exists():
+                    removed.append(p)
         except OSError:
             continue
     return removed

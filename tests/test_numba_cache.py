@@ -85,23 +85,40 @@ def test_configure_marks_its_folder_and_prunes_only_folders_unused_for_keep_days
 
     import numba
 
-    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", "")  # unset for configure(), restored afterwards
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     monkeypatch.setattr(numba.config, "CACHE_DIR", numba.config.CACHE_DIR)
     base = tmp_path / "polestudy"
-    old, recent, other = base / "numba-0ld", base / "numba-recent", base / "not-a-cache"
-    for p in (old, recent, other):
-        (p / "sub").mkdir(parents=True)
+    names = ("numba-0ld", "numba-recent", "numba-saved-to", "not-a-cache")
+    old, recent, saved_to, other = (base / n for n in names)
     long_ago = time.time() - (_numba_cache.KEEP_DAYS + 1) * 86400
     recently = time.time() - (_numba_cache.KEEP_DAYS - 1) * 86400
-    os.utime(old, (long_ago, long_ago))
-    os.utime(other, (long_ago, long_ago))
-    os.utime(recent, (recently, recently))
+    for p, when, sub_when in (
+        (old, long_ago, long_ago),
+        (recent, recently, long_ago),
+        (saved_to, long_ago, recently),  # numba saved code into a subfolder lately: in use
+        (other, long_ago, long_ago),
+    ):
+        (p / "sub").mkdir(parents=True)
+        os.utime(p / "sub", (sub_when, sub_when))
+        os.utime(p, (when, when))
     mine = base / f"numba-{_numba_cache.source_digest()}"
     mine.mkdir()
     os.utime(mine, (long_ago, long_ago))  # this tree's own folder, unused for long: kept, marked
     _numba_cache.configure()
-    assert str(mine) == numba.config.CACHE_DIR
+    assert str(mine) == numba.config.CACHE_DIR == os.environ["NUMBA_CACHE_DIR"]
     assert mine.is_dir() and mine.stat().st_mtime > time.time() - 60
     assert not old.exists()
-    assert recent.is_dir() and other.is_dir()  # used within KEEP_DAYS; not numba's
+    assert recent.is_dir() and saved_to.is_dir() and other.is_dir()
+
+    # a worker inherits the folder through NUMBA_CACHE_DIR: it marks it used too
+    os.utime(mine, (long_ago, long_ago))
+    _numba_cache.configure()
+    assert mine.stat().st_mtime > time.time() - 60
+    # a folder the user chose is left alone
+    own = tmp_path / "mine"
+    own.mkdir()
+    os.utime(own, (long_ago, long_ago))
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(own))
+    _numba_cache.configure()
+    assert own.stat().st_mtime < time.time() - 86400

@@ -11,7 +11,7 @@ import pytest
 
 import envs
 from agents import sarsa_caba
-from agents.case_memory import kernel_estimate
+from agents.case_memory import kernel_estimate, new_memory
 from agents.kernel_tools import egreedy_ties, new_stream
 from agents.sarsa_caba import PER_TASK, SarsaCabaConfig
 from study import registry, runner
@@ -496,23 +496,85 @@ def test_width_unit_is_the_published_widths_scaled_by_hand(code):
     assert "x 2" in d1["case_metric"] and f"/ {2 * c.tau_kx:g}^2" in d1["case_metric"]
 
 
-@pytest.mark.parametrize("code", ["1a", "1b"])
-def test_the_default_fast_path_gives_the_general_paths_run_bit_for_bit(code):
+@pytest.mark.parametrize(
+    ("code", "changes", "tiny"),
+    [("1a", {}, False), ("1b", {}, False), ("1b", {"tau_d": 0.004}, True)],
+    ids=["1a", "1b", "1b-crowded-growing"],
+)
+def test_the_default_fast_path_gives_the_general_paths_run_bit_for_bit(code, changes, tiny):
     """The default reading (kernel average, no k-limit) runs through its own compiled path
     (``_average_all``, ``_learn_average``: loops turned round and fused, for speed); a k-limit
     that never binds takes the general path (``_threshold``/``_score``), which must give the
-    very same floating-point run: same actions, same cases, same values and traces."""
+    very same floating-point run: same actions, same cases, same values and traces. The third
+    case starts from a 16-case memory with a small τd, so that the case arrays, the grid's pool
+    and the query's answer (256 at first) all grow during the run."""
     runs = []
     for k in (0, 10**9):
-        agent = agent_for(code, seed=6, neighbours=k)
+        agent = agent_for(code, seed=6, neighbours=k, **changes)
+        if tiny:
+            mem = new_memory(agent.n_state, agent.memory.cell_side, capacity=16)
+            agent.state = agent.state._replace(mem=mem)
         env = envs.NPoleCartEnv(code)
         env.reset(seed=8)
-        runs.append((_learning_run_on(agent, code, episodes=40, env=env), agent.cases()))
+        episodes = 80 if tiny else 40
+        runs.append((_learning_run_on(agent, code, episodes=episodes, env=env), agent.cases()))
+        if tiny:
+            assert agent.memory.capacity() > 16 and agent.memory.found.shape[0] > 256
     (a1, c1), (a2, c2) = runs
     assert c1["q"].size > 300  # enough cases that neighbourhoods overlap
     np.testing.assert_array_equal(a1, a2)
     for key in c1:
         np.testing.assert_array_equal(c1[key], c2[key])
+
+
+def test_a_value_outside_an_actions_cutoff_never_reaches_its_estimate():
+    """Even an infinite case value (a diverging run) is left out of the actions whose cutoff it
+    lies outside, on the fast path as on the general one: a candidate outside the cutoff is
+    skipped, not multiplied by a zero weight (inf·0 = NaN, which would spoil the estimate of
+    every action that has other neighbours)."""
+    qs = []
+    for k in (0, 10**9):
+        agent = agent_for("1a", seed=1, neighbours=k)
+        s = np.zeros(agent.n_state)
+        last = len(agent.forces) - 1
+        agent.memory.add(s, agent.state.a_in[0], 0, np.inf)  # the most negative force
+        agent.memory.add(s, agent.state.a_in[last], last, -0.5)  # the most positive force
+        agent.state.s[:] = s
+        sarsa_caba._search(agent.state)
+        qs.append(agent.q.copy())
+    cut2 = agent.config.kernel_cutoff**2
+    a2 = agent.state.a2
+    only_b = np.flatnonzero((a2[0] > cut2) & (a2[last] <= cut2))
+    assert only_b.size > 0
+    np.testing.assert_array_equal(qs[0], qs[1])
+    assert np.all(qs[0][only_b] == -0.5) and np.isinf(qs[0][0])
+
+
+def test_a_new_case_when_the_answer_is_full_grows_it_and_updates_as_the_general_path():
+    """The density rule adds a case to a query's answer that is exactly full (256 candidates:
+    its arrays grow there), and the update then reads the grown arrays: the same Q, values and
+    traces on the fast and the general path."""
+    out = []
+    for k in (0, 10**9):
+        agent = agent_for("1a", seed=2, neighbours=k)
+        mem, st = agent.memory, agent.state
+        r = agent.config.kernel_cutoff * st.hp[sarsa_caba._H_TX]
+        rng = np.random.default_rng(0)
+        d = rng.normal(size=(256, agent.n_state))
+        d *= rng.uniform(0.55, 0.95, size=(256, 1)) * r / np.linalg.norm(d, axis=1, keepdims=True)
+        for i, p in enumerate(d):  # all within the radius, none within τd of the query
+            mem.add(p, st.a_in[i % 26], i % 26, -0.01 * (i % 7))
+        st.s[:] = 0.0
+        sarsa_caba._search(st)
+        assert mem.n_found == 256 == mem.found.shape[0]
+        q_sa = sarsa_caba._learn_at(st, 12)
+        assert mem.size == 257 and mem.found.shape[0] > 256
+        out.append((q_sa, agent.cases()))
+    (q1, c1), (q2, c2) = out
+    assert q1 == q2
+    for key in c1:
+        np.testing.assert_array_equal(c1[key], c2[key])
+    assert np.count_nonzero(c1["e"]) > 1
 
 
 @pytest.mark.parametrize("code", ["1a", "1b"])
