@@ -109,10 +109,9 @@ def drive(env, agent, n: int, learn: bool = True) -> int:
     return taken
 
 
-def caba_with_cases(repeats: int, steps: int, n_cases: int = 10_000, seed: int = 0) -> dict:
-    """SARSA-CABA's CPU seconds per learning step on 1b (physics included) with ``n_cases``
-    cases in memory, as a ratio to CartPole-v1: learn (seed 0) until the memory holds them, then
-    time ``steps`` more learning steps, ``repeats`` times (each between two CartPole blocks)."""
+def caba_filled(n_cases: int = 10_000, seed: int = 0):
+    """A SARSA-CABA agent on 1b that has learned (seed ``seed``) until its memory holds
+    ``n_cases`` cases: (agent, its env, the learning steps that took)."""
     entry = registry.get("sarsa-caba")
     task = envs.task("1b")
     agent = entry.factory(task, entry.config_for(task.code), np.random.default_rng(seed))
@@ -123,6 +122,14 @@ def caba_with_cases(repeats: int, steps: int, n_cases: int = 10_000, seed: int =
         filled += drive(env, agent, 100)
         if filled > 50_000_000:
             raise RuntimeError(f"the memory holds {agent.n_cases} cases after {filled} steps")
+    return agent, env, filled
+
+
+def caba_with_cases(repeats: int, steps: int, n_cases: int = 10_000, seed: int = 0) -> dict:
+    """SARSA-CABA's CPU seconds per learning step on 1b (physics included) with ``n_cases``
+    cases in memory, as a ratio to CartPole-v1: learn (seed 0) until the memory holds them, then
+    time ``steps`` more learning steps, ``repeats`` times (each between two CartPole blocks)."""
+    agent, env, filled = caba_filled(n_cases, seed)
     start = agent.n_cases
 
     def learning_step_s() -> float:

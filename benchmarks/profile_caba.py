@@ -1,11 +1,12 @@
 """Where a SARSA-CABA step spends its time: the grid query against scoring the 26 actions.
 
 The measurement behind README's *Speed* paragraph on SARSA-CABA: learn task 1b (seed 0) until
-the memory holds 10,000 cases (as ``bench_agents.caba_with_cases``), record 200 input states
-along further learning, then time, over those states, the memory's radius query alone
-(``agents.case_memory.query``) and the whole action search (``agents.sarsa_caba._search``:
-the query, then Q of every action). The difference is the scoring. CPU seconds, median of
-three passes; the memory is not changed by either (both only read it).
+the memory holds 10,000 cases (``bench_agents.caba_filled``, as ``caba_with_cases`` there),
+record 200 input states along further learning, then time, over those states, the memory's
+radius query alone (``agents.case_memory.query``) and the whole action search
+(``agents.sarsa_caba._search``: the query, then Q of every action). The difference is the
+scoring. CPU seconds, median of three passes; the memory is not changed by either (both only
+read it).
 
     python benchmarks/profile_caba.py            # writes benchmarks/results/profile_caba.md
     python benchmarks/profile_caba.py --quick    # prints only
@@ -23,12 +24,10 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
 from _common import RESULTS, emit, stamp  # noqa: E402
-from bench_agents import drive  # noqa: E402
+from bench_agents import caba_filled, drive  # noqa: E402
 
-import envs  # noqa: E402
 from agents import case_memory as cm  # noqa: E402
 from agents import sarsa_caba as sc  # noqa: E402
-from envs.cartpole import NPoleCartEnv  # noqa: E402
 from study import registry  # noqa: E402
 
 OUT = RESULTS / "profile_caba.md"
@@ -58,14 +57,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="print, do not write")
     args = ap.parse_args()
     registry.load_builtin()
-    entry = registry.get("sarsa-caba")
-    task = envs.task("1b")
-    agent = entry.factory(task, entry.config_for("1b"), np.random.default_rng(0))
-    env = NPoleCartEnv(task)
-    env.reset(seed=0)
-    filled = 0
-    while agent.n_cases < 10_000:
-        filled += drive(env, agent, 100)
+    agent, env, filled = caba_filled(10_000, seed=0)
     states = []
     for _ in range(200):
         drive(env, agent, 10)
