@@ -22,12 +22,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import statistics
 from dataclasses import replace
 
-import numpy as np
 from _common import RESULTS, emit, stamp
-from _population import BUDGET, agreement, counting_evaluate, method_rng
+from _population import BUDGET, agreement, counting_evaluate, method_rng, summary
 
 from agents.cma_es import CMAES, PER_TASK, default_popsize
 from agents.networks import network_of
@@ -73,16 +71,12 @@ def search(code: str, seed: int, reading: str) -> dict:
 
 
 def row(code: str, reading: str, runs: list[dict], same: str) -> str:
-    solved = [r["evaluations"] for r in runs if r["solved"]]
-    censored = [r["evaluations"] if r["solved"] else float("inf") for r in runs]
-    med = statistics.median(censored)
+    solved, median, _, mean = summary(runs)
     restarted = [r for r in runs if r["restarts"]]
     wasted = sum(r["restart_at"][-1] for r in restarted if r["restart_at"])
     total = sum(r["evaluations"] for r in runs)
     return (
-        f"| {code} | {reading} | {len(solved)}/{len(runs)} | "
-        f"{'> budget' if med == float('inf') else f'{med:,.0f}'} | "
-        f"{np.mean(solved):,.0f} | {len(restarted)} | "
+        f"| {code} | {reading} | {solved} | {median} | {mean} | {len(restarted)} | "
         f"{max((r['restarts'] for r in runs), default=0)} | {wasted / total:.0%} | "
         f"{PUBLISHED:,} | {same} |"
     )

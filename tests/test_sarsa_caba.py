@@ -670,16 +670,14 @@ def test_satisfies_the_agent_protocol_on_every_task(code):
 
 
 @pytest.mark.expensive
-@pytest.mark.xfail(
-    strict=False,
-    reason="measured (2026-12-14): 0 of 5 seeds solved 1a within 3,000 episodes; results/"
-    "sarsa-caba: 2 of 20 runs within 20,000 (at most 4,868); Gomez 2008 report a mean of 965",
-)
 def test_learns_task_1a():
-    """With App. B's 1a parameters, most of 5 seeds balance 100,000 steps within 3,000 learning
-    episodes (Gomez 2008 report a mean of 965 evaluations). Not yet seen to pass: seed 0 had not
-    solved after 1,500 episodes (a test balanced 79,902 steps at episode 500; learning episodes
-    averaged 756 steps over episodes 1,251-1,500; 111,100 cases)."""
+    """With App. B's 1a parameters at the default reading, most of 5 seeds balance 100,000 steps
+    within 3,000 learning episodes (Gomez 2008 report a mean of 965 evaluations). At the current
+    code, ``results/sarsa-caba-600s`` has seeds 0-4 solving after 1,520, 1,660, 40, 480 and 260
+    episodes (about 420 CPU s in all on the Intel Xeon; the learning run is the same under this
+    test's episode budget, which cuts it later). Under ``width_unit=1``, the default before
+    49f1613, 0 of these 5 solved within 3,000 episodes (measured 2026-12-14), so the test can
+    fail."""
     solved = []
     for seed in range(5):
         spec = runner.build_spec("1a", "sarsa-caba", seed, budgets=Budgets(max_episodes=3000))
