@@ -24,7 +24,7 @@ Poisson 95% interval; its mean over runs estimates the same number (``results/rw
 does to the share of good networks alone.
 
 It is a diagnostic: the env and every registered method are unchanged; each method is handed a
-copy of the task whose observation uses the other divisor (:class:`AngleDivided`)::
+copy of the task whose observation uses the other divisor (:class:`Rescaled`)::
 
     python benchmarks/anchor_angle_divisor.py          # 1b, 2b, 50 seeds; writes the .md
     python benchmarks/anchor_angle_divisor.py --quick  # 10 seeds, fewer RWG draws, prints only
@@ -77,16 +77,27 @@ SEARCHES = {
 
 
 @dataclass(frozen=True)
-class AngleDivided(Task):
-    """A task whose observed pole angles are divided by ``angle_divisor`` (radians) instead."""
+class Rescaled(Task):
+    """A task whose observed inputs at positions ``inputs`` are divided by ``divisor`` instead."""
 
-    angle_divisor: float = 1.0
+    inputs: tuple[int, ...] = ()
+    divisor: float = 1.0
 
     @property
     def observation_scale(self) -> np.ndarray:
         scale = super().observation_scale.copy()
-        scale[angle_inputs(self)] = self.angle_divisor
+        scale[list(self.inputs)] = self.divisor
         return scale
+
+
+def rescaled(code: str, inputs: list[int], divisor: float) -> Task:
+    """``TASKS[code]`` with its inputs at ``inputs`` divided by ``divisor``."""
+    task = TASKS[code]
+    return Rescaled(
+        **{f.name: getattr(task, f.name) for f in fields(task)},
+        inputs=tuple(inputs),
+        divisor=divisor,
+    )
 
 
 def angle_inputs(task: Task) -> list[int]:
@@ -97,10 +108,16 @@ def angle_inputs(task: Task) -> list[int]:
 
 def divided(code: str, divisor: float) -> Task:
     """``TASKS[code]`` with its angles divided by ``divisor``."""
-    task = TASKS[code]
-    return AngleDivided(
-        **{f.name: getattr(task, f.name) for f in fields(task)}, angle_divisor=divisor
-    )
+    return rescaled(code, angle_inputs(TASKS[code]), divisor)
+
+
+def velocity_free(text: str) -> list[str]:
+    """The task codes of a ``--tasks`` argument, each one of the velocity-free tasks 1b, 2b."""
+    codes = text.split(",")
+    bad = [c for c in codes if c not in ("1b", "2b")]
+    if bad:
+        raise SystemExit(f"--tasks: {bad} not velocity-free; give some of 1b, 2b")
+    return codes
 
 
 def readings(code: str) -> list[tuple[str, float, bool]]:
@@ -120,6 +137,24 @@ def search(method: str, task: Task, seed: int) -> dict:
     with contextlib.suppress(StopRun):
         cls(task, config(task.code), method_rng(seed)).run(counting_evaluate(task, run, CPU_S))
     return run
+
+
+def search_rows(code: str, label: str, task: Task, env: bool, seeds: range) -> list[str]:
+    """One table row per search in :data:`SEARCHES` on ``task`` (``code`` under the reading
+    ``label``), each printed as it is made; the env's reading (``env``) is checked against the
+    committed runs."""
+    rows = []
+    for method in SEARCHES:
+        runs = [search(method, task, s) for s in seeds]
+        same = "—"
+        if env:
+            same = f"{agreement(runs, code, SEARCHES[method][2])} of {len(runs)}"
+        rows.append(
+            f"| {code} | {label} | {method} | {' | '.join(summary(runs))} "
+            f"| {PUBLISHED[method][code]} | {same} |"
+        )
+        print(rows[-1], flush=True)
+    return rows
 
 
 def rwg_inverse_p(task: Task, draws: int) -> tuple[int, str, str]:
@@ -152,10 +187,7 @@ def main() -> None:
     )
     ap.add_argument("--tasks", default="1b,2b", help="comma-separated velocity-free tasks (1b,2b)")
     args = ap.parse_args()
-    codes = args.tasks.split(",")
-    bad = [c for c in codes if c not in ("1b", "2b")]
-    if bad:
-        raise SystemExit(f"--tasks: {bad} not velocity-free; give some of 1b, 2b")
+    codes = velocity_free(args.tasks)
     seeds = range(10 if args.quick else 50)
     share = 10 if args.quick else 1
     lines = [
@@ -182,16 +214,7 @@ def main() -> None:
                 f"| {PUBLISHED['rwg'][code]} | — |"
             )
             print(lines[-1], flush=True)
-            for method in SEARCHES:
-                runs = [search(method, task, s) for s in seeds]
-                same = "—"
-                if env:
-                    same = f"{agreement(runs, code, SEARCHES[method][2])} of {len(runs)}"
-                lines.append(
-                    f"| {code} | {label} | {method} | {' | '.join(summary(runs))} "
-                    f"| {PUBLISHED[method][code]} | {same} |"
-                )
-                print(lines[-1], flush=True)
+            lines += search_rows(code, label, task, env, seeds)
     lines.append("")
     emit("\n".join(lines), OUT, write=not args.quick)
 
