@@ -9,6 +9,11 @@ resets; a greedy test that balances long costs only inference), so the figure is
 cost, not a promise for a 2 M-step run. The ratio to gymnasium's CartPole-v1 ``step()`` timed in
 the same process is given as well (house rule: speed is a ratio, the machine is shared).
 
+A second table reads the **whole runs** already committed (``FOLDERS``: every valid record of
+these methods, learning and tests, however long a run went) and divides their CPU and wall
+seconds by their environment steps, per processor model (records made on different machines are
+never pooled); it runs nothing.
+
     python benchmarks/bench_sb3.py            # writes benchmarks/results/bench_sb3.md
     python benchmarks/bench_sb3.py --quick    # 5,000 steps, prints only
 """
@@ -21,14 +26,20 @@ from functools import partial
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from _common import RESULTS, between_cartpole, emit, stamp  # noqa: E402
+from collections import defaultdict  # noqa: E402
+
+from _common import RESULTS, ROOT, between_cartpole, emit, stamp  # noqa: E402
 
 from study import registry, runner  # noqa: E402
 from study.spec import Budgets  # noqa: E402
+from study.store import ResultsDir  # noqa: E402
 
 OUT = RESULTS / "bench_sb3.md"
 STEPS = 10_000
-CASES = [(m, t) for m in ("ppo", "recurrent-ppo", "dqn") for t in ("1a", "1b")]
+METHODS = ("ppo", "recurrent-ppo", "dqn")
+CASES = [(m, t) for m in METHODS for t in ("1a", "1b")]
+#: Committed folders whose stable-baselines3 records the whole-run table reads.
+FOLDERS = ("sb3", "sb3-short", "paper-seeds0-4-x0.05")
 
 
 def measure(steps: int) -> list[dict]:
@@ -53,6 +64,36 @@ def measure(steps: int) -> list[dict]:
         )
         print(rows[-1], flush=True)
     return rows
+
+
+def committed_rates() -> tuple[list[str], int]:
+    """Table rows of CPU and wall seconds per million steps over the committed whole runs, per
+    (method, task, processor), and the number of damaged records skipped (reported, not hidden)."""
+    acc: dict[tuple[str, str, str], list[float]] = defaultdict(lambda: [0, 0, 0.0, 0.0, 0])
+    damaged = 0
+    for folder in FOLDERS:
+        records, problems = ResultsDir(ROOT / "results" / folder).scan()
+        damaged += len(problems)
+        for rec in records:
+            if rec["spec"]["agent"] not in METHODS:
+                continue
+            cpu = rec["provenance"]["machine"]["cpu"]
+            a = acc[(rec["spec"]["agent"], rec["spec"]["task"], cpu)]
+            a[0] += 1
+            a[1] += rec["env_steps"]
+            a[2] += rec["cpu_s"]
+            a[3] += rec["wall_s"]
+            a[4] += rec["solved"]
+    order = {m: i for i, m in enumerate(METHODS)}
+    rows = []
+    for (agent, task, cpu), (n, steps, cpu_s, wall_s, solved) in sorted(
+        acc.items(), key=lambda kv: (order[kv[0][0]], kv[0][1], kv[0][2])
+    ):
+        rows.append(
+            f"| {agent} | {task} | {cpu} | {n} ({solved} solved) | {steps:,} | "
+            f"{cpu_s / steps * 1e6:,.0f} | {wall_s / steps * 1e6:,.0f} |"
+        )
+    return rows, damaged
 
 
 def main() -> None:
@@ -86,6 +127,23 @@ def main() -> None:
             f"| {r['agent']} | {r['task']} | {r['steps']:,} | {r['episodes']:,} | "
             f"{r['cpu_per_M']:,.0f} | {r['wall_per_M']:,.0f} | {r['ratio']:,.0f} |"
         )
+    whole, damaged = committed_rates()
+    lines += [
+        "",
+        "## Over the committed whole runs",
+        "",
+        f"Every record of these methods in {', '.join(f'`results/{f}`' for f in FOLDERS)}: "
+        "CPU and wall seconds over environment steps (learning and greedy tests), summed over "
+        "runs of the same method, task and processor (budgets differ between folders: up to "
+        "2 M steps or 1,200 CPU s in `results/sb3`; the paper profile's cheaper version stops "
+        "at 180 / 360 CPU s). Measured, not extrapolated; records from different processors are "
+        f"not pooled. Damaged records skipped: {damaged}.",
+        "",
+        "| method | task | processor | runs | environment steps | CPU s / M steps "
+        "| wall s / M steps |",
+        "|---|---|---|---|--:|--:|--:|",
+        *whole,
+    ]
     emit("\n".join(lines) + "\n", OUT, write=not args.quick)
 
 

@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
-from _common import ROOT
+from _common import ROOT, commit
 
 sys.path.insert(0, str(ROOT))
 
@@ -94,8 +94,9 @@ def main() -> None:
     total = table["cpu_hours"].sum()
     print("# What `study reproduce --profile paper` costs\n")
     print(
-        "Command: `python benchmarks/paper_cost.py > benchmarks/results/paper_cost.md` "
-        "(method in its docstring: measured on the committed runs, extrapolated).\n"
+        "Command: `python benchmarks/paper_cost.py > benchmarks/results/paper_cost.md` at "
+        f"commit {commit()}, from the `runs.csv` files committed there (method in its "
+        "docstring: measured on the committed runs, extrapolated).\n"
     )
     print(
         "Budgets per run: "
