@@ -19,5 +19,6 @@ from agents import (  # noqa: F401
     sarsa_cmac,
     sarsa_mlp,
     sb3_agents,
+    sb3_limits,  # their parameters' ranges, kept out of sb3_agents (whose source is in every key)
     vaps,
 )

@@ -16,6 +16,14 @@ ends on an error, the sweep is refused with the error's message, which names the
 nothing is written. Defaults are not tried: the test suite builds and runs every registered method
 at its defaults.
 
+Some values neither a method's config nor the library it wraps refuses at all: stable-baselines3's
+DQN takes ``batch_size=0`` and learns nothing, a negative learning rate climbs the loss, a
+discount above 1 diverges slowly. A trial cannot see those, so a method may declare the range of
+each parameter (``declare_limits``; the stable-baselines3 methods' are in ``agents.sb3_limits``),
+and every value about to be run is checked against it first (``check_limits``), with a message
+that names the value and what is accepted. Limits live outside the method's module on purpose:
+a record's key hashes that module's source, and declaring a range must not orphan its records.
+
 The trial is a run like any other (``study.runner.run``), discarded: its outcome other than an
 error (a budget reached, rarely a success) means nothing. A value that fails only later in a run
 (a learning rate that diverges after thousands of steps) is not caught; its records say so.
@@ -27,12 +35,26 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Iterable
-from typing import Any
+import math
+from collections.abc import Callable, Iterable
+from typing import Any, NamedTuple
 
 from study.spec import Budgets, RunSpec
 
-__all__ = ["TRIAL", "PreflightError", "build", "check", "non_default", "trial_specs"]
+__all__ = [
+    "LIMITS",
+    "TRIAL",
+    "Limit",
+    "PreflightError",
+    "build",
+    "check",
+    "check_limits",
+    "declare_limits",
+    "integer",
+    "non_default",
+    "number",
+    "trial_specs",
+]
 
 #: The trial's budget: enough steps to build the method, take its first learning steps and, for
 #: stable-baselines3's DQN, pass its 1,000 ``learning_starts`` and reach its first update.
@@ -41,6 +63,76 @@ TRIAL = Budgets(max_episodes=None, max_steps=2_000, max_cpu_s=60.0)
 
 class PreflightError(ValueError):
     """A method with the user's parameters fails its trial; the message says which and why."""
+
+
+class Limit(NamedTuple):
+    """The values one parameter accepts: ``test(value)`` is true for them, ``accepted`` says which
+    in words (the error message quotes it)."""
+
+    test: Callable[[Any], bool]
+    accepted: str
+
+
+#: method name -> {parameter: Limit}. Filled by ``declare_limits``; read by ``check_limits``.
+LIMITS: dict[str, dict[str, Limit]] = {}
+
+
+def declare_limits(agents: str | Iterable[str], **limits: Limit) -> None:
+    """Declare the accepted range of some of the parameters of the methods named ``agents``
+    (registered names); a plugin may call this beside its ``@register``. Checked by
+    ``check_limits`` before any run of a sweep; a parameter without a limit is not checked."""
+    for name in [agents] if isinstance(agents, str) else agents:
+        LIMITS.setdefault(name, {}).update(limits)
+
+
+def integer(low: int, high: int | None = None, also: tuple[int, ...] = ()) -> Limit:
+    """An integer in ``[low, high]`` (no upper end when ``high`` is None), or one of ``also``."""
+
+    def test(v: Any) -> bool:
+        if isinstance(v, bool) or not isinstance(v, int):
+            return False
+        return v in also or (v >= low and (high is None or v <= high))
+
+    words = f"an integer >= {low}" if high is None else f"an integer from {low} to {high}"
+    if also:
+        words += " or " + " or ".join(str(a) for a in also)
+    return Limit(test, words)
+
+
+def number(low: float, high: float | None = None, open_low: bool = False) -> Limit:
+    """A finite number ``> low`` (``open_low``) or ``>= low``, and ``<= high`` when given."""
+
+    def test(v: Any) -> bool:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            return False
+        return (v > low if open_low else v >= low) and (high is None or v <= high)
+
+    side = ">" if open_low else ">="
+    words = f"a finite number {side} {low:g}"
+    if high is not None:
+        words += f" and <= {high:g}"
+    return Limit(test, words)
+
+
+def check_limits(specs: Iterable[RunSpec]) -> int:
+    """Raise ``PreflightError`` for the first parameter value of ``specs`` outside its method's
+    declared limits (``declare_limits``), naming it and what is accepted. Returns the number of
+    values checked."""
+    import agents  # noqa: F401 - the built-in methods' limits are declared on import
+
+    n = 0
+    for spec in specs:
+        for name, limit in LIMITS.get(spec.agent, {}).items():
+            if name not in spec.config:
+                continue
+            value = spec.config[name]
+            n += 1
+            if not limit.test(value):
+                raise PreflightError(
+                    f"{spec.agent}: {name}={_show(value)} is not accepted "
+                    f"(accepted: {limit.accepted}); no run was made or recorded"
+                )
+    return n
 
 
 def non_default(spec: RunSpec) -> dict[str, Any]:
@@ -108,12 +200,14 @@ def build(specs: Iterable[RunSpec]) -> int:
 
 
 def check(specs: Iterable[RunSpec], say=None, build_all: bool = True) -> int:
-    """Build every distinct method of ``specs`` (``build``, unless ``build_all`` is false), then
-    run the trials of the non-default ones; raise ``PreflightError`` on the first failure.
+    """Check every value against its declared limits (``check_limits``), build every distinct
+    method of ``specs`` (``build``, unless ``build_all`` is false), then run the trials of the
+    non-default ones; raise ``PreflightError`` on the first failure.
     Returns the number of trials run."""
     from study import runner
 
     specs = list(specs)
+    check_limits(specs)
     if build_all:
         build(specs)
     trials = trial_specs(specs)

@@ -112,11 +112,12 @@ def test_one_trial_per_method_task_and_parameters():
 def test_sb3_library_refusal_is_a_usage_error(tmp_path):
     pytest.importorskip("stable_baselines3")
     res = tmp_path / "res"
-    args = ["run", "--tasks", "1a", "--agents", "ppo", "--set", "n_steps=0", "--seeds", "0-1",
-            "--max-steps", "5000", "--no-progress", "--results", str(res)]  # fmt: skip
-    refused = _study(args, tmp_path)
+    args = ["run", "--tasks", "1a", "--agents", "ppo", "--set", "n_steps=1", "--set", "n_envs=1",
+            "--seeds", "0-1", "--max-steps", "5000", "--no-progress",
+            "--results", str(res)]  # fmt: skip
+    refused = _study(args, tmp_path)  # each value in its range, the two together refused by SB3
     assert refused.returncode == 2, refused.stderr
-    assert "ppo on 1a with n_steps=0" in refused.stderr
+    assert "ppo on 1a with n_envs=1, n_steps=1" in refused.stderr
     assert "n_steps * n_envs` must be greater than 1" in refused.stderr
     assert _records(res) == []
 
@@ -144,3 +145,71 @@ def test_every_distinct_method_is_built_once():
     budgets = Budgets(max_episodes=5)
     specs = sweep.plan(["1a", "1b"], ["q-mlp", "rwg"], range(3), {}, budgets, Protocol())
     assert preflight.build(specs) == 4
+
+
+def test_a_value_sb3_takes_silently_is_refused_by_its_declared_limit(tmp_path, monkeypatch):
+    """DQN takes ``batch_size=0`` without a word and trains on empty batches: its trial passes
+    (the planted fault below, the limits removed), so only the declared range can refuse it."""
+    pytest.importorskip("stable_baselines3")
+    res = tmp_path / "res"
+    args = ["run", "--tasks", "1a", "--agents", "dqn", "--set", "batch_size=0", "--seeds", "0-1",
+            "--max-steps", "5000", "--no-progress", "--results", str(res)]  # fmt: skip
+    refused = _study(args, tmp_path)
+    assert refused.returncode == 2, refused.stderr
+    assert "Traceback" not in refused.stderr
+    assert "dqn: batch_size=0 is not accepted (accepted: an integer >= 1)" in refused.stderr
+    assert "trying" not in refused.stderr  # refused before any trial
+    assert _records(res) == []
+
+    import agents  # noqa: F401 - declares the limits
+
+    monkeypatch.setattr(preflight, "LIMITS", {})
+    silent = sweep.plan(
+        ["1a"], ["dqn"], [0], {"batch_size": "0"}, Budgets(max_steps=5000), Protocol()
+    )
+    assert preflight.check(silent) == 1  # the trial ran, and passed it
+
+
+def test_declared_limits_name_real_parameters_and_accept_every_default():
+    """A limit on a misspelt parameter would never apply; one that refused a default would stop
+    the registry's own configuration. Planted faults: both are caught below."""
+    import agents  # noqa: F401
+    from study import registry
+    from study.config import as_dict
+
+    assert {"ppo", "recurrent-ppo", "dqn"} <= set(preflight.LIMITS)
+
+    def problems(limits) -> list[str]:
+        out = []
+        for name, fields in limits.items():
+            entry = registry.get(name)
+            for task in ("1a", "1b", "2a", "2b"):
+                config = as_dict(entry.config_for(task))
+                for field, limit in fields.items():
+                    if field not in config:
+                        out.append(f"{name}: no parameter {field}")
+                    elif not limit.test(config[field]):
+                        out.append(f"{name} on {task}: default {field}={config[field]} refused")
+        return out
+
+    assert problems(preflight.LIMITS) == []
+    planted = {"dqn": {"batchsize": preflight.integer(1), "gamma": preflight.number(0, 0.5)}}
+    assert (
+        sorted(problems(planted))
+        == [f"dqn on {t}: default gamma=0.99 refused" for t in ("1a", "1b", "2a", "2b")]
+        + ["dqn: no parameter batchsize"] * 4
+    )
+
+
+def test_limit_helpers_say_what_they_accept():
+    steps = preflight.integer(1, also=(-1,))
+    assert [steps.test(v) for v in (1, 7, -1, 0, -2, True, 1.0)] == [1, 1, 1, 0, 0, 0, 0]
+    assert steps.accepted == "an integer >= 1 or -1"
+    assert preflight.integer(2, 5).accepted == "an integer from 2 to 5"
+    rate = preflight.number(0.0, open_low=True)
+    assert [rate.test(v) for v in (1e-9, 3, 0.0, -1.0, float("nan"), float("inf"), False)] == [
+        1, 1, 0, 0, 0, 0, 0,
+    ]  # fmt: skip
+    gamma = preflight.number(0.0, 1.0)
+    assert [gamma.test(v) for v in (0.0, 1.0, 1.5)] == [1, 1, 0]
+    assert gamma.accepted == "a finite number >= 0 and <= 1"
