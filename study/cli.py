@@ -16,6 +16,7 @@ for _var in THREAD_VARS:  # before numpy or torch load: one thread each, so CPU 
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import re  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -56,6 +57,41 @@ def _positive_float(text: str) -> float:
     return v
 
 
+_DURATION = re.compile(r"(?:(\d+)h)?(?:(\d+)m)?(?:(\d+)s)?")
+
+
+def _stop_by(text: str) -> float:
+    """``--stop-by``: a duration from now (``2h30m``, ``90m``, ``45s``), a clock time today
+    (``21:05``) or a date and time (``2026-12-24T21:05``); the time as seconds since the epoch."""
+    from datetime import datetime
+
+    shown = f"--stop-by {text}"
+    accepted = "a duration such as 2h30m or 90m, a clock time such as 21:05, or 2026-12-24T21:05"
+    m = _DURATION.fullmatch(text.strip())
+    if m and any(m.groups()):
+        h, mi, sec = (int(g or 0) for g in m.groups())
+        seconds = 3600 * h + 60 * mi + sec
+        if seconds <= 0:
+            raise argparse.ArgumentTypeError(f"{shown}: a duration must be positive ({accepted})")
+        return time.time() + seconds
+    now = datetime.now()
+    try:
+        when = datetime.strptime(text.strip(), "%H:%M")
+        when = now.replace(hour=when.hour, minute=when.minute, second=0, microsecond=0)
+    except ValueError:
+        try:
+            when = datetime.fromisoformat(text.strip())
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{shown}: expected {accepted}") from None
+    if when.tzinfo is None:
+        when = when.astimezone()  # local time, as the clock time is read
+    if when.timestamp() <= time.time():
+        raise argparse.ArgumentTypeError(
+            f"{shown}: that is not in the future (now {now:%Y-%m-%d %H:%M}); expected {accepted}"
+        )
+    return when.timestamp()
+
+
 def _csv_list(text: str) -> list[str]:
     items = [t.strip() for t in text.split(",") if t.strip()]
     if not items:
@@ -85,8 +121,20 @@ def _build_parser() -> _Parser:
     def set_args(sp: argparse.ArgumentParser, text: str) -> None:
         sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=text)
 
-    def sweep_args(sp: argparse.ArgumentParser, rerun_changed: bool = True) -> None:
+    def sweep_args(
+        sp: argparse.ArgumentParser, rerun_changed: bool = True, stop_by: bool = True
+    ) -> None:
         sp.add_argument("--results", default=None, metavar="DIR", help="results folder")
+        if stop_by:  # not for `study check`, which needs every run
+            sp.add_argument(
+                "--stop-by",
+                type=_stop_by,
+                default=None,
+                metavar="WHEN",
+                help="start no run whose CPU budget would not end before WHEN (a duration "
+                "such as 2h30m, a clock time such as 21:05, or 2026-12-24T21:05): for a session "
+                "or batch job that ends at a known time; the same command later starts the rest",
+            )
         sp.add_argument(
             "--workers",
             type=_positive_int,
@@ -262,7 +310,7 @@ def _build_parser() -> _Parser:
         ".machine.json: this machine's CPU and float kernels), instead of checking; name a "
         "baseline for another kind of machine PROFILE.LABEL.csv beside PROFILE.csv",
     )
-    sweep_args(sp)
+    sweep_args(sp, stop_by=False)
     return p
 
 
@@ -375,6 +423,9 @@ def _execute(specs, results, args) -> Any:
     rerunning = getattr(args, "rerun_changed", False)
     prepared = sweep.pending(specs, results, rerunning)
     todo = len(prepared.todo)
+    stop_by = getattr(args, "stop_by", None)
+    if stop_by is not None:
+        _check_stop_by(prepared.todo, args)
     from study import preflight
 
     remote = getattr(args, "scheduler", None) is not None  # its workers may have other packages
@@ -393,15 +444,26 @@ def _execute(specs, results, args) -> Any:
     try:
         describe = getattr(executor, "describe", None)
         where = describe() if describe else f"{getattr(executor, 'workers', 1)} worker(s)"
+        fits = (
+            f" (those whose CPU budget ends before "
+            f"{time.strftime('%H:%M', time.localtime(stop_by))}: --stop-by)"
+            if stop_by is not None
+            else ""
+        )
         _say(
             f"study: {len(specs)} runs planned, {len(specs) - todo} already recorded in "
-            f"{results.path}; running {todo} on {where}"
+            f"{results.path}; running {todo} on {where}{fits}"
         )
         for note in getattr(executor, "notes", ()):
             _say(f"study: warning: {note}")
         try:
             report = sweep.execute(
-                specs, results, executor, progress=not args.no_progress, prepared=prepared
+                specs,
+                results,
+                executor,
+                progress=not args.no_progress,
+                prepared=prepared,
+                stop_by=stop_by,
             )
         except KeyboardInterrupt:
             done = sum(1 for s in specs if results.has(s))
@@ -423,6 +485,12 @@ def _execute(specs, results, args) -> Any:
             f"study: {len(report.claimed)} runs were left to another sweep running them right now "
             f"({', '.join(who)}); run the same command again after it ends to report them"
         )
+    if report.deferred:
+        _say(
+            f"study: {len(report.deferred)} runs not started: each one's CPU budget would not "
+            f"end before {time.strftime('%Y-%m-%d %H:%M', time.localtime(stop_by))} "
+            "(--stop-by); the same command starts them"
+        )
     failed = (
         f"; {len(report.failed)} failed and not recorded (the same command runs them again)"
         if report.failed
@@ -433,6 +501,21 @@ def _execute(specs, results, args) -> Any:
         f"{report.skipped} skipped as already recorded{failed}"
     )
     return report
+
+
+def _check_stop_by(todo, args: argparse.Namespace) -> None:
+    """``--stop-by`` needs runs that end by their own CPU budget, started one at a time."""
+    if args.executor == "dask":
+        raise UsageError(
+            "--stop-by works with --executor local (a dask cluster is handed every run at once, "
+            "so when each starts is not the sweep's to decide)"
+        )
+    for spec in todo:
+        if spec.budgets.max_cpu_s is None:
+            raise UsageError(
+                f"--stop-by: {spec.agent} on {spec.task} has no CPU budget, so when its run would "
+                "end is not known; give --max-cpu-s"
+            )
 
 
 def _say_stale(stale: dict[str, list[str]], unchecked: int, rerunning: bool) -> None:

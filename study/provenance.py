@@ -182,12 +182,21 @@ def machine() -> dict[str, Any]:
     }
 
 
-def command_line() -> str:
-    """The command as a user can paste it (``python -m study ...`` for ``__main__.py``)."""
-    prog = Path(sys.argv[0]).name if sys.argv else "python"
+def command_line(argv: list[str] | None = None) -> str:
+    """The command as a user can paste it (``python -m study ...`` for ``__main__.py``), without
+    ``--stop-by``: that option decides only which runs start, not what a run does, and a clock
+    time pasted another day would be refused as past."""
+    argv = list(sys.argv if argv is None else argv)
+    prog = Path(argv[0]).name if argv else "python"
     if prog == "__main__.py":
-        parent = Path(sys.argv[0]).resolve().parent.name
+        parent = Path(argv[0]).resolve().parent.name
         prog = f"python -m {parent}"
     elif prog in ("cli.py",):
         prog = "study"
-    return " ".join([prog, *(shlex.quote(a) for a in sys.argv[1:])])
+    args, rest = [], iter(argv[1:])
+    for a in rest:
+        if a == "--stop-by":
+            next(rest, None)
+        elif not a.startswith("--stop-by="):
+            args.append(a)
+    return " ".join([prog, *(shlex.quote(a) for a in args)])

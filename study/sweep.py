@@ -48,6 +48,8 @@ __all__ = [
 ]
 
 
+_now = time.time  # the clock ``stop_by`` is read against (a test moves it)
+
 #: The most seeds one sweep may plan (a typo such as 0-10000000000 must not fill the memory).
 MAX_SEEDS = 100_000
 
@@ -325,6 +327,9 @@ class SweepReport:
     (``study.dependencies``); run again only with ``rerun_changed``."""
     unchecked: int = 0
     """Records kept that predate dependency tracking (no map to compare)."""
+    deferred: list[str] = field(default_factory=list)
+    """Labels of the runs not started because their CPU budget would not have ended before
+    the sweep's ``stop_by`` (not claimed; the same command later starts them)."""
 
 
 def _run_one(job: Job) -> dict[str, Any]:
@@ -401,10 +406,17 @@ def execute(
     on_result: Callable[[dict[str, Any]], None] | None = None,
     rerun_changed: bool = False,
     prepared: Pending | None = None,
+    stop_by: float | None = None,
 ) -> SweepReport:
     """Run every spec without a complete (and, with ``rerun_changed``, current) record in
     ``results``; return what happened. ``prepared``: :func:`pending`'s answer, if already made
-    (it was made with its own ``rerun_changed``, which then decides)."""
+    (it was made with its own ``rerun_changed``, which then decides).
+
+    ``stop_by`` (seconds since the epoch): a run is started only if its CPU budget would end
+    before then, counted from the moment a worker is free for it (``SweepReport.deferred``
+    lists the others). Every run must then have a CPU budget, and the executor must be a local
+    one, which starts runs one at a time. A run's wall time can exceed its CPU time on a loaded
+    machine: leave a margin."""
     prepared = prepared or pending(specs, results, rerun_changed)
     todo, rerun, report = prepared.todo, prepared.rerun, prepared.report
     executor = executor or SerialExecutor()
@@ -414,7 +426,9 @@ def execute(
             # local executors pull runs one at a time: claim each as it is dispatched, so a
             # second sweep into this folder shares the remaining runs instead of finding every
             # one of them claimed by the first
-            jobs = _claim_as_dispatched(todo, results, claims, report, rerun)
+            jobs = _claim_as_dispatched(todo, results, claims, report, rerun, stop_by)
+        elif stop_by is not None:
+            raise ValueError("stop_by needs a local executor, which starts runs one at a time")
         else:  # a cluster is handed every run at once: claim them all now
             jobs, report.claimed = claims.take(todo)
         _execute_claimed(todo, jobs, results, executor, progress, on_result, report)
@@ -429,6 +443,7 @@ def _claim_as_dispatched(
     claims: Claims,
     report: SweepReport,
     rerun: set[str] | frozenset[str] = frozenset(),
+    stop_by: float | None = None,
 ) -> Iterator[RunSpec]:
     def recorded(spec: RunSpec) -> bool:  # by another sweep, since this one started
         if not results.record_path(spec).exists():
@@ -439,6 +454,13 @@ def _claim_as_dispatched(
         return record is not None and changed_modules(spec, record) == []
 
     for spec in todo:
+        if stop_by is not None:
+            budget = spec.budgets.max_cpu_s
+            if budget is None:
+                raise ValueError(f"stop_by: {spec.label} has no CPU budget")
+            if _now() + budget > stop_by:  # asked only when a worker is free for it
+                report.deferred.append(spec.label)
+                continue
         taken, others = claims.take([spec], done=recorded)
         report.claimed.update(others)
         if not taken and not others:  # recorded meanwhile: counted as the up-front skip is

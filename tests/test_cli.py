@@ -64,6 +64,30 @@ def populated(tmp_path):
         (["--tasks", "1a", "--agents", "q-mlp", "--set", "rwg.batch=3"], "'rwg' is not one of"),
         (["--tasks", "1a", "--agents", "random", "--plugin", "no_such_mod"], "no_such_mod"),
         (["--tasks", "1a", "--agents", "random", "--workers", "0"], "'0'"),
+        (["--tasks", "1a", "--agents", "random", "--stop-by", "soon"], "--stop-by soon: expected"),
+        (["--tasks", "1a", "--agents", "random", "--stop-by", "0m"], "must be positive"),
+        (["--tasks", "1a", "--agents", "random", "--stop-by", "2000-01-01T00:00"], "not in the"),
+        (
+            ["--tasks", "1a", "--agents", "random", "--seeds", "0-1", "--stop-by", "1h"],
+            "random on 1a has no CPU budget",
+        ),
+        (
+            [
+                "--tasks",
+                "1a",
+                "--agents",
+                "random",
+                "--seeds",
+                "0-1",
+                "--stop-by",
+                "1h",
+                "--max-cpu-s",
+                "9",
+                "--executor",
+                "dask",
+            ],
+            "--stop-by works with --executor local",
+        ),
     ],
 )
 def test_bad_input_is_one_line_and_touches_nothing(populated, capsys, args, fragment):
@@ -443,3 +467,27 @@ def test_report_rebuilds_a_cheaper_profiles_tables_from_its_records(tmp_path, ca
     capsys.readouterr()
     assert main(["report", "--results", str(res), "--seeds", "0-4"]) == 2
     assert "give --profile too" in capsys.readouterr().err
+
+
+def test_stop_by_leaves_the_runs_that_cannot_end_in_time_to_the_same_command(tmp_path, capsys):
+    folder = tmp_path / "res"
+    base = ["run", "--tasks", "1a", "--agents", "random", "--seeds", "0-2", "--workers", "1",
+            "--results", str(folder), *TINY]  # fmt: skip
+    assert main([*base, "--max-cpu-s", "7200", "--stop-by", "1h"]) == 0
+    err = capsys.readouterr().err
+    assert "3 runs not started: each one's CPU budget would not end before" in err
+    assert "(--stop-by); the same command starts them" in err
+    assert not list((folder / "records").glob("*.json"))
+    assert main([*base, "--max-cpu-s", "60", "--stop-by", "1h"]) == 0
+    err = capsys.readouterr().err
+    assert "ran 3 runs" in err and "not started" not in err
+    assert len(list((folder / "records").glob("*.json"))) == 3
+
+
+def test_the_recorded_command_leaves_stop_by_out():
+    """It decides only which runs start; a clock time pasted another day would be refused."""
+    from study.provenance import command_line
+
+    argv = ["/x/study/__main__.py", "run", "--stop-by", "21:05", "--seeds", "0-9",
+            "--stop-by=2h", "--results", "r"]  # fmt: skip
+    assert command_line(argv) == "python -m study run --seeds 0-9 --results r"

@@ -138,3 +138,48 @@ def test_a_profile_runs_seed_by_seed_so_a_partial_sweep_fills_every_row():
     first = specs[: len(cells)]
     assert {(s.task, s.agent) for s in first} == cells and {s.seed for s in first} == {0}
     assert {s.seed for s in specs[len(cells) :]} == {1}
+
+
+def test_stop_by_starts_only_the_runs_whose_cpu_budget_ends_in_time(tmp_path, monkeypatch):
+    """A run is started only if its CPU budget would end before ``stop_by``, judged when a worker
+    is free for it: here the clock jumps an hour after the first run, so of five one-hour runs
+    only the first starts. Planted fault: judging every run when the sweep starts would start
+    all five; ignoring ``stop_by`` would start the ten-hour one too."""
+    rd = ResultsDir(tmp_path)
+    hour = sweep.plan(["1a"], ["random"], range(5), budgets=Budgets(12, max_cpu_s=3600),
+                      protocol=PROTO)  # fmt: skip
+    long = sweep.plan(["1b"], ["random"], [0], budgets=Budgets(12, max_cpu_s=36_000),
+                      protocol=PROTO)  # fmt: skip
+    clock = [1_000_000.0]
+    monkeypatch.setattr(sweep, "_now", lambda: clock[0])
+
+    def an_hour_passes(res):
+        clock[0] += 3600
+
+    stop_by = clock[0] + 2 * 3600 + 1  # room for a second hour's run after the first, not a third
+    rep = sweep.execute(long + hour, rd, progress=False, on_result=an_hour_passes, stop_by=stop_by)
+    assert rep.ran == 2  # the first at 0 h, the second at 1 h; at 2 h none fits
+    assert rep.deferred == [long[0].label] + [s.label for s in hour[2:]]
+    assert [rd.has(s) for s in hour] == [True, True, False, False, False]
+    assert not rd.has(long[0])
+    claims = tmp_path / ".claims"  # nothing deferred is left claimed
+    assert not claims.exists() or json.loads(claims.read_text() or "{}") == {}
+
+    clock[0] = 2_000_000.0  # later, the same sweep with room for everything: the rest
+    rep = sweep.execute(long + hour, rd, progress=False, stop_by=clock[0] + 10 * 3600 + 1)
+    assert (rep.ran, rep.skipped, rep.deferred) == (4, 2, [])
+
+
+def test_stop_by_with_a_process_pool_and_its_limits(tmp_path):
+    rd = ResultsDir(tmp_path)
+    fits = sweep.plan(["1a"], ["random"], range(3), budgets=Budgets(12, max_cpu_s=60),
+                      protocol=PROTO)  # fmt: skip
+    late = sweep.plan(["1b"], ["random"], range(2), budgets=Budgets(12, max_cpu_s=10**7),
+                      protocol=PROTO)  # fmt: skip
+    import time
+
+    rep = sweep.execute(fits + late, rd, sweep.ProcessExecutor(2), progress=False,
+                        stop_by=time.time() + 86_400)  # fmt: skip
+    assert rep.ran == 3 and sorted(rep.deferred) == sorted(s.label for s in late)
+    with pytest.raises(ValueError, match="no CPU budget"):
+        sweep.execute(small_plan(seeds=[9]), rd, progress=False, stop_by=time.time() + 60)
