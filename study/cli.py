@@ -127,6 +127,12 @@ def _build_parser() -> _Parser:
         sp.add_argument("--results", default=None, metavar="DIR", help="results folder")
         if stop_by:  # not for `study check`, which needs every run
             sp.add_argument(
+                "--dry-run",
+                action="store_true",
+                help="say what would run (per method and task: runs, seeds, CPU budget at "
+                "most) and what is recorded already; run and write nothing",
+            )
+            sp.add_argument(
                 "--stop-by",
                 type=_stop_by,
                 default=None,
@@ -421,11 +427,15 @@ def _execute(specs, results, args) -> Any:
 
     t0 = time.time()
     rerunning = getattr(args, "rerun_changed", False)
-    prepared = sweep.pending(specs, results, rerunning)
+    dry_run = getattr(args, "dry_run", False)
+    prepared = sweep.pending(specs, results, rerunning, read_only=dry_run)
     todo = len(prepared.todo)
     stop_by = getattr(args, "stop_by", None)
     if stop_by is not None:
         _check_stop_by(prepared.todo, args)
+    if dry_run:
+        _say_dry_run(specs, prepared, results, args)
+        return None
     from study import preflight
 
     remote = getattr(args, "scheduler", None) is not None  # its workers may have other packages
@@ -501,6 +511,47 @@ def _execute(specs, results, args) -> Any:
         f"{report.skipped} skipped as already recorded{failed}"
     )
     return report
+
+
+def _say_dry_run(specs, prepared, results, args: argparse.Namespace) -> None:
+    """What ``--dry-run`` prints: the runs a sweep would make, per method and task, with their
+    CPU budget at most, and what is recorded already; nothing is run or written."""
+    from study import sweep
+    from study.profiles import _ranges
+
+    todo, report = prepared.todo, prepared.report
+    _say(
+        f"study: dry run (nothing run or written): {len(specs)} runs planned, {report.skipped} "
+        f"already recorded in {results.path}, {len(todo)} to run"
+    )
+    for problem in report.problems:
+        _say(f"study: warning: {problem}")
+    _say_stale(report.stale, report.unchecked, getattr(args, "rerun_changed", False))
+    groups: dict[tuple[str, str], list[Any]] = {}
+    for spec in todo:
+        groups.setdefault((spec.agent, spec.task), []).append(spec)
+    total, unbounded = 0.0, 0
+    for (agent, task), runs in groups.items():
+        caps = [s.budgets.max_cpu_s for s in runs]
+        bounded = [c for c in caps if c is not None]
+        total += sum(bounded)
+        unbounded += len(caps) - len(bounded)
+        if len(bounded) == len(caps):
+            cpu = f"at most {sum(bounded) / 3600:,.1f} CPU-hours ({max(bounded):,.0f} CPU s a run)"
+        else:
+            cpu = "no CPU budget: as long as its other budgets take"
+        seeds = _ranges([s.seed for s in runs])
+        _say(f"  {agent} on {task}: {len(runs)} runs (seeds {seeds}), {cpu}")
+    if todo and unbounded == len(todo):
+        _say("study: no run to make has a CPU budget, so how long they take is not bounded")
+    elif todo:
+        bound = f"at most {total / 3600:,.1f} CPU-hours"
+        if unbounded:
+            bound += f" for the {len(todo) - unbounded} runs with a CPU budget"
+        if getattr(args, "scheduler", None) is None:  # a remote cluster's size is its own
+            workers = min(args.workers or sweep.default_workers(), len(todo))
+            bound += f", about {total / 3600 / workers:,.1f} hours on {workers} worker(s)"
+        _say(f"study: {bound} if every run used its whole CPU budget (runs that solve stop sooner)")
 
 
 def _check_stop_by(todo, args: argparse.Namespace) -> None:
@@ -707,10 +758,14 @@ def _dedupe(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return list(best.values())
 
 
-def _results_dir(path: str | None, default: str):
+def _results_dir(path: str | None, default: str, dry_run: bool = False):
     from study.store import ResultsDir
 
     rd = ResultsDir(path or default)
+    if dry_run:  # nothing is written: the folder need not exist
+        if rd.path.exists() and not rd.path.is_dir():
+            raise UsageError(f"results folder {rd.path} is a file, not a folder")
+        return rd
     try:
         rd.check_writable()
     except ValueError as err:
@@ -760,8 +815,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         specs = _plan_run(args)
     except ValueError as err:
         raise UsageError(str(err)) from None
-    results = _results_dir(args.results, "runs")
-    _execute(specs, results, args)
+    results = _results_dir(args.results, "runs", args.dry_run)
+    if _execute(specs, results, args) is None:  # --dry-run
+        return 0
     # the folder's tables cover every run recorded in it, as `study report` writes them: a
     # folder grown by several commands (other tasks, more seeds) is one table, not the last
     # command's slice of it
@@ -839,7 +895,8 @@ def cmd_rerun(args: argparse.Namespace) -> int:
     if not plan:
         _say(f"study: every record in {results.path} was made with its method's current source")
         return 0
-    _execute([new for _, new in plan], results, args)
+    if _execute([new for _, new in plan], results, args) is None:  # --dry-run
+        return 0
     done = [old for old, new in plan if results.load(new)[0] is not None]
     moved = results.supersede(done)
     _say(
@@ -988,8 +1045,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     default = f"results/{prof.name}"
     if prof.note:  # a cheaper version never mixes its records into the profile's own folder
         default += f"-seeds{args.seeds or 'all'}-x{args.budget_scale:g}"
-    results = _results_dir(args.results, default)
-    _execute(specs, results, args)
+    results = _results_dir(args.results, default, args.dry_run)
+    if _execute(specs, results, args) is None:  # --dry-run
+        return 0
     _write_reports(results, specs, plots=True, profile=prof)
     first = "table1.md" if "2b" in prof.tasks else "table.md"
     print((results.path / first).read_text())

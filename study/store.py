@@ -197,8 +197,11 @@ class ResultsDir:
         reason = self._validate(path, data)
         return (None, reason) if reason else (data, None)
 
-    def load(self, spec: RunSpec) -> tuple[dict[str, Any] | None, Problem | None]:
-        """The complete record of ``spec`` if there is one; a damaged one is moved aside."""
+    def load(
+        self, spec: RunSpec, move_damaged: bool = True
+    ) -> tuple[dict[str, Any] | None, Problem | None]:
+        """The complete record of ``spec`` if there is one; a damaged one is moved aside (only
+        reported with ``move_damaged=False``: a dry run writes nothing)."""
         path = self.record_path(spec)
         if not path.exists():
             packed = self._archived().get(path.name)
@@ -211,6 +214,8 @@ class ResultsDir:
         record, reason = self.read(path)
         if record is not None:
             return record, None
+        if not move_damaged:
+            return None, Problem(path, f"{reason}; would be moved aside and run again")
         aside = path.with_name(path.name + ".corrupt")
         n = 1
         while aside.exists():

@@ -366,11 +366,17 @@ class Pending:
     report: SweepReport
 
 
-def pending(specs: Sequence[RunSpec], results: ResultsDir, rerun_changed: bool = False) -> Pending:
+def pending(
+    specs: Sequence[RunSpec],
+    results: ResultsDir,
+    rerun_changed: bool = False,
+    read_only: bool = False,
+) -> Pending:
     """Sort a plan into the runs to make and the records to keep (each record read once).
 
     A record made with project code that has changed since (``study.dependencies``) is kept and
-    listed in ``report.stale``, or, with ``rerun_changed``, run again and replaced."""
+    listed in ``report.stale``, or, with ``rerun_changed``, run again and replaced.
+    ``read_only``: a damaged record is reported, not moved aside (a dry run)."""
     report = SweepReport(planned=len(specs))
     todo: list[RunSpec] = []
     rerun: set[str] = set()
@@ -378,7 +384,7 @@ def pending(specs: Sequence[RunSpec], results: ResultsDir, rerun_changed: bool =
     for module in {registry.get(s.agent).factory.__module__ for s in specs}:
         dependencies.for_module(module)  # the map of the code this sweep (and its forks) runs
     for spec in specs:
-        record, problem = results.load(spec)
+        record, problem = results.load(spec, move_damaged=not read_only)
         if problem:
             report.problems.append(problem)
         if record is None:

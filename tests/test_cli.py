@@ -491,3 +491,40 @@ def test_the_recorded_command_leaves_stop_by_out():
     argv = ["/x/study/__main__.py", "run", "--stop-by", "21:05", "--seeds", "0-9",
             "--stop-by=2h", "--results", "r"]  # fmt: skip
     assert command_line(argv) == "python -m study run --seeds 0-9 --results r"
+
+
+def test_dry_run_says_what_would_run_and_touches_nothing(populated, capsys, tmp_path):
+    """Planted fault: a dry run that ran would add two records to the snapshot."""
+    before = snapshot(populated)
+    victim = tmp_path / "res2"
+    args = ["run", "--tasks", "1a", "--agents", "random", "--seeds", "0-2", *TINY]
+    assert main([*args, "--results", str(populated), "--dry-run"]) == 0
+    err = capsys.readouterr().err
+    assert "dry run (nothing run or written): 3 runs planned, 1 already recorded" in err
+    assert "random on 1a: 2 runs (seeds 1-2), no CPU budget" in err
+    assert "not bounded" in err
+    assert snapshot(populated) == before
+
+    capped = [*args, "--max-cpu-s", "1800", "--results", str(victim), "--dry-run"]
+    assert main([*capped, "--workers", "1"]) == 0
+    err = capsys.readouterr().err
+    assert "random on 1a: 3 runs (seeds 0-2), at most 1.5 CPU-hours (1,800 CPU s a run)" in err
+    assert "at most 1.5 CPU-hours, about 1.5 hours on 1 worker(s) if every run" in err
+    assert main([*capped, "--workers", "3"]) == 0
+    assert "about 0.5 hours on 3 worker(s)" in capsys.readouterr().err
+    assert not victim.exists()
+
+
+def test_dry_run_reports_a_damaged_record_without_moving_it(populated, capsys):
+    (record,) = (populated / "records").glob("*.json")
+    record.write_text('{"schema": 1, "key": "trunc')
+    before = snapshot(populated)
+    args = ["run", "--tasks", "1a", "--agents", "random", "--seeds", "0", *TINY]
+    assert main([*args, "--results", str(populated), "--dry-run"]) == 0
+    err = capsys.readouterr().err
+    assert record.name in err and "would be moved aside and run again" in err
+    assert "1 to run" in err and snapshot(populated) == before
+    assert main(["reproduce", "--profile", "quick", "--results", str(populated / "q"),
+                 "--dry-run"]) == 0  # fmt: skip
+    err = capsys.readouterr().err
+    assert "to run" in err and "CPU-hours" in err and not (populated / "q").exists()
