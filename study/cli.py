@@ -122,10 +122,10 @@ def _build_parser() -> _Parser:
         sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=text)
 
     def sweep_args(
-        sp: argparse.ArgumentParser, rerun_changed: bool = True, stop_by: bool = True
+        sp: argparse.ArgumentParser, rerun_changed: bool = True, every_run: bool = False
     ) -> None:
         sp.add_argument("--results", default=None, metavar="DIR", help="results folder")
-        if stop_by:  # not for `study check`, which needs every run
+        if not every_run:  # `study check` needs every run: no dry run, no deadline
             sp.add_argument(
                 "--dry-run",
                 action="store_true",
@@ -316,7 +316,7 @@ def _build_parser() -> _Parser:
         ".machine.json: this machine's CPU and float kernels), instead of checking; name a "
         "baseline for another kind of machine PROFILE.LABEL.csv beside PROFILE.csv",
     )
-    sweep_args(sp, stop_by=False)
+    sweep_args(sp, every_run=True)
     return p
 
 
