@@ -426,6 +426,10 @@ def execute(
     prepared = prepared or pending(specs, results, rerun_changed)
     todo, rerun, report = prepared.todo, prepared.rerun, prepared.report
     executor = executor or SerialExecutor()
+    if stop_by is not None:  # before any run, not when the first run without one is reached
+        unbounded = [s.label for s in todo if s.budgets.max_cpu_s is None]
+        if unbounded:
+            raise ValueError(f"stop_by: {unbounded[0]} has no CPU budget")
     claims = Claims(results)
     try:
         if isinstance(executor, (SerialExecutor, ProcessExecutor)):
@@ -460,13 +464,10 @@ def _claim_as_dispatched(
         return record is not None and changed_modules(spec, record) == []
 
     for spec in todo:
-        if stop_by is not None:
-            budget = spec.budgets.max_cpu_s
-            if budget is None:
-                raise ValueError(f"stop_by: {spec.label} has no CPU budget")
-            if _now() + budget > stop_by:  # asked only when a worker is free for it
-                report.deferred.append(spec.label)
-                continue
+        # every run has a CPU budget (checked by execute); asked when a worker is free for it
+        if stop_by is not None and _now() + spec.budgets.max_cpu_s > stop_by:
+            report.deferred.append(spec.label)
+            continue
         taken, others = claims.take([spec], done=recorded)
         report.claimed.update(others)
         if not taken and not others:  # recorded meanwhile: counted as the up-front skip is
