@@ -275,7 +275,9 @@ def _build_parser() -> _Parser:
     sweep_args(sp, rerun_changed=False)
 
     sp = sub.add_parser("reproduce", help="sweep every method of the paper's table; write results/")
-    sp.add_argument("--profile", default="quick", help="quick, paper or full")
+    sp.add_argument(
+        "--profile", default="quick", help="quick, paper, full or sb3 (study/profiles.py)"
+    )
     sp.add_argument(
         "--seeds",
         default=None,
@@ -656,7 +658,7 @@ def _write_reports(results, specs=None, plots: bool = True, profile=None, scanne
         text = report.table1(runs, published, fmt)
         _atomic_write(out / f"table.{fmt}", text + (warning if fmt == "md" else ""))
     paper_files = []
-    if profile is not None:
+    if profile is not None and profile.paper_tables:
         registry.load_builtin()
         for task in profile.tasks:
             name = "table1.md" if task == "2b" else f"table-{task}.md"
@@ -954,7 +956,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         raise UsageError("--seeds and --budget-scale describe a profile: give --profile too")
     results, scanned = _existing_results(args.results)
     _write_reports(results, None, plots=True, profile=prof, scanned=scanned)
-    print((results.path / ("table1.md" if prof else "table.md")).read_text())
+    print((results.path / (prof.first_table if prof else "table.md")).read_text())
     return 0
 
 
@@ -1049,8 +1051,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if _execute(specs, results, args) is None:  # --dry-run
         return 0
     _write_reports(results, specs, plots=True, profile=prof)
-    first = "table1.md" if "2b" in prof.tasks else "table.md"
-    print((results.path / first).read_text())
+    print((results.path / prof.first_table).read_text())
     return 0
 
 

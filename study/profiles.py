@@ -8,6 +8,9 @@ Gomez et al. 2008) with the budgets stated below; README says what it costs.
 on the tasks it has parameters for. ``paper`` sweeps **every** registered method (the paper's
 rows and the anchors beside them) and writes the paper's Table 1 (``results/paper/table1.md``);
 :meth:`Profile.cheaper` gives the reduced version ``study reproduce --seeds/--budget-scale`` runs.
+``sb3`` is issue #11's deep-RL sweep (PPO, RecurrentPPO, DQN, 10 seeds per task) with exactly the
+budgets of the records in ``results/sb3/``, so ``study reproduce --profile sb3`` resumes that
+folder, and ``--dry-run`` says what is left of it.
 """
 
 from __future__ import annotations
@@ -48,6 +51,17 @@ class Profile:
     """Whether only episode budgets can end its runs (CPU caps are safety nets that do not bind
     on the reference machine): then the same code gives the same counts, run by run, and
     ``study check`` compares exactly."""
+    paper_tables: bool = True
+    """Whether ``study reproduce`` (and ``study report --profile``) also write the paper's Table 1
+    and its companions (``table1.md``, ``table-1a.md``, ...: a row for each of the paper's methods,
+    run or not). Off for a profile of methods outside the paper's table (``sb3``), whose folder
+    gets only its own tables."""
+
+    @property
+    def first_table(self) -> str:
+        """The table ``study reproduce`` prints: the paper's Table 1 if written, else the
+        folder's own."""
+        return "table1.md" if self.paper_tables and "2b" in self.seeds else "table.md"
 
     def agents(self) -> list[str]:
         if self.agent_names:
@@ -217,6 +231,35 @@ PROFILES: dict[str, Profile] = {
                     "2b": Budgets(max_episodes=None, max_steps=10_000_000, max_cpu_s=7200.0),
                 }
                 for name in ("ppo", "recurrent-ppo", "dqn")
+            },
+        ),
+        Profile(
+            name="sb3",
+            description=(
+                "issue #11's deep-RL anchors (PPO, RecurrentPPO, DQN through stable-baselines3): "
+                "10 seeds per task, the budgets of results/sb3/"
+            ),
+            agent_names=("ppo", "recurrent-ppo", "dqn"),
+            paper_tables=False,
+            seeds={t: tuple(range(10)) for t in ("1a", "1b", "2a", "2b")},
+            # Step budgets (their learning-rate schedules need the run's length): 2 M steps on
+            # one pole, 10 M on two, as the issue asks. CPU caps: 1,200 s on one pole (PPO's 1b
+            # runs in results/sb3 that used their 2 M steps took 590-668 CPU s; DQN's 1b runs are
+            # stopped by the cap after 0.49-0.65 M steps: README *Deep RL*), 4,000 s on two.
+            budgets={
+                "1a": Budgets(max_episodes=None, max_steps=2_000_000, max_cpu_s=1200.0),
+                "1b": Budgets(max_episodes=None, max_steps=2_000_000, max_cpu_s=1200.0),
+                "2a": Budgets(max_episodes=None, max_steps=10_000_000, max_cpu_s=4000.0),
+                "2b": Budgets(max_episodes=None, max_steps=10_000_000, max_cpu_s=4000.0),
+            },
+            # RecurrentPPO costs several times PPO's CPU a step (benchmarks/results/bench_sb3.md):
+            # 1,200 s would end its one-pole runs long before 2 M steps, so it gets 3,600 s there
+            # (the paper profile's deep-RL one-pole cap).
+            agent_budgets={
+                "recurrent-ppo": {
+                    t: Budgets(max_episodes=None, max_steps=2_000_000, max_cpu_s=3600.0)
+                    for t in ("1a", "1b")
+                },
             },
         ),
         Profile(
