@@ -135,8 +135,14 @@ def test_boundary_forces_are_accepted():
     env = envs.NPoleCartEnv("1a")
     env.reset()
     env.step(np.array([10.0]))
+    assert env.state[1] > 0  # the full push moved the cart to the right
     env.step(np.array([-10.0]))
+    before = env.state.copy()
     env.step(5.0)  # a plain number is taken as the force too
+    as_number = env.state.copy()
+    env.state = before
+    env.step(np.array([5.0]))
+    np.testing.assert_array_equal(env.state, as_number)
 
 
 @pytest.mark.parametrize(
