@@ -60,6 +60,21 @@ _CABA_CHOICES = {
 _CABA_DEFAULTS = {name: default for name, (default, _, _) in _CABA_CHOICES.items()}
 
 
+def _forces_label(actions: Any) -> str:
+    """``", forces ±10 N"`` for a value-function method's discrete force set when it is not the
+    26 forces of Gomez 2008's Appendix B (``agents.q_mlp.ACTIONS``, every such method's default);
+    ``""`` for those. A symmetric set is named by its magnitudes."""
+    from agents.q_mlp import ACTIONS
+
+    forces = tuple(float(a) for a in actions)
+    if forces == tuple(float(a) for a in ACTIONS):
+        return ""
+    magnitudes = sorted({abs(a) for a in forces})
+    if sorted(forces) == sorted([-m for m in magnitudes] + magnitudes) and 0.0 not in forces:
+        return ", forces " + ", ".join(f"±{m:g}" for m in magnitudes) + " N"
+    return ", forces " + ", ".join(f"{a:g}" for a in forces) + " N"
+
+
 def _row(r: dict[str, Any]) -> dict[str, Any]:
     spec = r["spec"]
     gen = r.get("generalization") or {}
@@ -78,6 +93,8 @@ def _row(r: dict[str, Any]) -> dict[str, Any]:
         for name, default in _CMAC_DEFAULTS.items():
             if name in cfg and cfg[name] != default:
                 reading += f", {name.replace('_', ' ')} {cfg[name]}"
+    if "actions" in cfg and "scaling" in cfg:  # a value-function method's force set, if not the 26
+        reading += _forces_label(cfg["actions"])
     if "angle_divisor" in cfg:  # an anchor's input divisors (agents.networks), if not the env's
         parts = ["angle / failure angle"] if cfg["angle_divisor"] != "env" else []
         if cfg.get("position_divisor", 2.4) != 2.4:

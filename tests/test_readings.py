@@ -61,6 +61,40 @@ def test_a_cmac_runs_reading_names_each_tile_choice_that_is_not_the_default():
     )
 
 
+def test_a_value_function_runs_reading_names_a_force_set_other_than_the_26():
+    """SARSA-CMAC with two forces (``--set actions=-10,10``, results/sarsa-cmac-choices/two-forces)
+    is told apart from the default 26 forces in runs.csv and the readings table; so is any other
+    value-function method's set. (Planted fault, 2026-12-25: comparing against a copy of the 26
+    without one force made the default read ', forces ...' and this test failed.)"""
+    import copy
+    import gzip
+    import json
+    from pathlib import Path
+
+    from agents.q_mlp import ACTIONS
+    from study import collect
+
+    root = Path(__file__).parent.parent / "results"
+    with gzip.open(root / "sarsa-cmac" / "records.jsonl.gz", "rt") as f:
+        record = json.loads(f.readline())
+    assert tuple(record["spec"]["config"]["actions"]) == ACTIONS
+    assert collect.runs_frame([record])["reading"][0] == "env/difference"
+    two = copy.deepcopy(record)
+    two["spec"]["config"]["actions"] = [-10.0, 10.0]
+    assert collect.runs_frame([two])["reading"][0] == "env/difference, forces ±10 N"
+    six = copy.deepcopy(record)
+    six["spec"]["config"]["actions"] = [-10.0, -5.0, -1.0, 1.0, 5.0, 10.0]
+    assert collect.runs_frame([six])["reading"][0] == "env/difference, forces ±1, ±5, ±10 N"
+    lopsided = copy.deepcopy(record)
+    lopsided["spec"]["config"].update(actions=[-10.0, 2.0], action_coding="tiled")
+    assert collect.runs_frame([lopsided])["reading"][0] == (
+        "env/difference, tiled action, forces -10, 2 N"
+    )
+    with gzip.open(root / "sarsa-cmac-choices" / "two-forces" / "records.jsonl.gz", "rt") as f:
+        committed = [json.loads(line) for line in f]
+    assert set(collect.runs_frame(committed)["reading"]) == {"env/difference, forces ±10 N"}
+
+
 def test_a_caba_runs_reading_names_its_fit_when_it_is_not_the_default():
     import copy
     import gzip
